@@ -1,0 +1,186 @@
+//! A table set bound to parameter values: branch thresholds computed once, lookups with
+//! random selectors.
+
+use crate::error::GmlgError;
+use crate::rng::Stream;
+use crate::ruleset::lattice::NODE_INPUTS;
+use crate::ruleset::tables::{DET, INVALID};
+use crate::ruleset::{FamilyTable, TableSet};
+use std::path::Path;
+
+/// Material parameters (MODEL.md §6).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Params {
+    /// Restitution: probability that a collision is elastic.
+    pub p_k: f64,
+    /// Friction: probability that a mover arriving at a bulk node stops.
+    pub p_mu: f64,
+    /// Gravity: probability of a gravity move per update.
+    pub p_g: f64,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Params {
+            p_k: 0.5,
+            p_mu: 0.5,
+            p_g: 0.1,
+        }
+    }
+}
+
+impl Params {
+    pub fn validate(&self) -> Result<(), GmlgError> {
+        for (name, value) in [("p_k", self.p_k), ("p_mu", self.p_mu), ("p_g", self.p_g)] {
+            if !(0.0..=1.0).contains(&value) {
+                return Err(GmlgError::Probability { name, value });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One family's table ready for lookups.
+#[derive(Clone)]
+pub struct Lookup {
+    pub entries: Vec<u32>,
+    pub prog: Vec<u32>,
+    /// Base offset of the table for each full 4-bit context value.
+    pub ctx_base: [u32; 16],
+}
+
+impl Lookup {
+    fn new(f: &FamilyTable) -> Lookup {
+        let mut ctx_base = [0u32; 16];
+        for (c, b) in ctx_base.iter_mut().enumerate() {
+            *b = (f.ctx_index(c as u8) * NODE_INPUTS) as u32;
+        }
+        Lookup {
+            entries: f.entries.clone(),
+            prog: f.prog.clone(),
+            ctx_base,
+        }
+    }
+}
+
+/// A table set with thresholds for one set of parameter values.
+#[derive(Clone)]
+pub struct Rules {
+    pub set: TableSet,
+    pub params: Params,
+    /// Threshold of each expression, out of 2^32.
+    pub thr: Vec<u64>,
+    pub persist_thr: u64,
+    pub collision: Lookup,
+    pub friction: Lookup,
+    pub gravity: Lookup,
+    pub bond: Lookup,
+    pub support: Lookup,
+    /// Whether the friction / gravity tables depend on the context at all.
+    pub friction_ctx: bool,
+    pub gravity_ctx: bool,
+}
+
+const ONE: u64 = 1 << 32;
+
+impl Rules {
+    pub fn new(set: TableSet, params: Params) -> Result<Rules, GmlgError> {
+        params.validate()?;
+        let x = [params.p_k, params.p_mu, params.p_g];
+        let thr = set
+            .exprs
+            .iter()
+            .map(|e| (e.eval(x).clamp(0.0, 1.0) * ONE as f64).round() as u64)
+            .collect::<Vec<_>>();
+        let persist_thr = thr[set.persist as usize];
+        Ok(Rules {
+            collision: Lookup::new(&set.collision),
+            friction: Lookup::new(&set.friction),
+            gravity: Lookup::new(&set.gravity),
+            bond: Lookup::new(&set.bond),
+            support: Lookup::new(&set.support),
+            friction_ctx: !set.friction.ctx_bits.is_empty(),
+            gravity_ctx: !set.gravity.ctx_bits.is_empty(),
+            set,
+            params,
+            thr,
+            persist_thr,
+        })
+    }
+
+    /// The built-in tables (expanded from `rules/` at build time).
+    pub fn builtin(params: Params) -> Result<Rules, GmlgError> {
+        Rules::new(crate::builtin::tables().clone(), params)
+    }
+
+    /// Tables expanded and validated at run time from a rule directory.
+    pub fn from_dir(dir: &Path, params: Params) -> Result<Rules, GmlgError> {
+        let c = crate::ruleset::compile_dir(dir).map_err(GmlgError::Rules)?;
+        Rules::new(c.tables, params)
+    }
+
+    /// Built-in tables unless a directory is given.
+    pub fn load(dir: Option<&Path>, params: Params) -> Result<Rules, GmlgError> {
+        match dir {
+            Some(d) => Rules::from_dir(d, params),
+            None => Rules::builtin(params),
+        }
+    }
+
+    /// Choose an outcome of entry `idx` of a table.
+    #[inline(always)]
+    pub fn pick(&self, t: &Lookup, idx: usize, rng: &mut Stream) -> u32 {
+        let e = t.entries[idx];
+        if e & DET != 0 {
+            debug_assert!(e != INVALID, "invalid input reached a table");
+            return e & !DET;
+        }
+        self.pick_prog(&t.prog, e as usize, rng)
+    }
+
+    #[inline]
+    fn pick_prog(&self, prog: &[u32], mut off: usize, rng: &mut Stream) -> u32 {
+        let r = rng.next();
+        let hi = r >> 32;
+        let lo = r & 0xffff_ffff;
+        let nb = prog[off] as usize;
+        off += 1;
+        let mut cum = 0u64;
+        let mut last = off;
+        for _ in 0..nb {
+            let h = prog[off];
+            let t = self.thr[(h & 0xffff) as usize];
+            let n = (h >> 16) as u64;
+            if t > 0 {
+                cum += t;
+                last = off;
+                if hi < cum {
+                    return prog[off + 1 + ((lo * n) >> 32) as usize];
+                }
+            }
+            off += 1 + n as usize;
+        }
+        let n = (prog[last] >> 16) as u64;
+        prog[last + 1 + ((lo * n) >> 32) as usize]
+    }
+
+    /// Whether bonds with both sides empty (or empty against a wall) can be skipped: true
+    /// when the bond table leaves them empty with no flag, as mass conservation implies.
+    pub fn skip_empty_bonds(&self) -> bool {
+        use crate::ruleset::lattice::*;
+        [SIDE_EMPTY, SIDE_W].iter().all(|&y| {
+            [false, true].iter().all(|&bx| {
+                [false, true].iter().all(|&by| {
+                    let e = self.bond.entries[bond_index(SIDE_EMPTY, y, bx, by)];
+                    e & DET != 0 && (e & !DET) == bond_out(SIDE_EMPTY, y, false, false)
+                })
+            })
+        })
+    }
+
+    /// Whether an entry needs a random number at these parameter values.
+    #[inline(always)]
+    pub fn is_det(t: &Lookup, idx: usize) -> bool {
+        t.entries[idx] & DET != 0
+    }
+}

@@ -1,0 +1,179 @@
+//! The rule-set compiler: parser, symmetry expander and validator of the `.rules` files.
+//!
+//! This module depends on `std` only and is compiled twice: into `build.rs` (which turns
+//! `rules/` into static tables) and into the library (which audits rule sets and loads
+//! edited ones at run time). Both therefore produce the same tables from the same files.
+
+pub mod expand;
+pub mod lattice;
+pub mod parse;
+pub mod poly;
+pub mod tables;
+
+pub use expand::{ExpandedFamily, Provenance, describe_outcome};
+pub use parse::{FamilyKind, RuleError, RuleFile};
+pub use tables::{FamilyTable, TableSet};
+
+/// Version of the generator, recorded in generated tables and run outputs.
+pub const GENERATOR_VERSION: &str = "gmlg-rules/1";
+
+/// File names of a rule set, in family order.
+pub const RULE_FILES: [&str; 5] = [
+    "collision.rules",
+    "friction.rules",
+    "gravity.rules",
+    "bond.rules",
+    "support.rules",
+];
+
+/// A compiled rule set with everything the auditing tools need.
+pub struct Compiled {
+    pub tables: TableSet,
+    pub files: Vec<RuleFile>,
+    pub expanded: Vec<ExpandedFamily>,
+}
+
+/// Compile the five rule files (path used in messages, bytes). Returns every file's first
+/// error when any is invalid.
+pub fn compile(sources: &[(String, Vec<u8>)]) -> Result<Compiled, Vec<RuleError>> {
+    let mut errors = Vec::new();
+    let mut files = Vec::new();
+    for (i, (path, bytes)) in sources.iter().enumerate() {
+        match parse::parse_file(path, bytes) {
+            Ok(f) => {
+                let want = FamilyKind::ALL[i.min(4)];
+                if f.family != want {
+                    errors.push(f.err(
+                        f.family_loc,
+                        format!(
+                            "this file declares family '{}' but {} must declare '{}'",
+                            f.family.name(),
+                            RULE_FILES[i.min(4)],
+                            want.name()
+                        ),
+                    ));
+                } else {
+                    files.push(f);
+                }
+            }
+            Err(e) => errors.push(e),
+        }
+    }
+    if sources.len() != 5 {
+        errors.push(RuleError {
+            path: "<rule set>".into(),
+            line: 1,
+            col: 1,
+            msg: format!(
+                "a rule set has 5 files ({}), got {}",
+                RULE_FILES.join(", "),
+                sources.len()
+            ),
+            source_line: String::new(),
+        });
+    }
+    if !errors.is_empty() {
+        return Err(errors);
+    }
+    let mut enc = expand::Encoder::new();
+    let mut expanded = Vec::new();
+    for f in &files {
+        match expand::expand_family(f, &mut enc) {
+            Ok(x) => expanded.push(x),
+            Err(e) => errors.push(e),
+        }
+    }
+    if !errors.is_empty() {
+        return Err(errors);
+    }
+    let support = &files[4];
+    let persist = match &support.persist {
+        Some((p, text, loc)) => {
+            if let Err(pt) = p.check_nonneg() {
+                return Err(vec![support.err(
+                    *loc,
+                    format!(
+                        "persistence '{text}' is negative at p_k={}, p_mu={}, p_g={}",
+                        pt[0], pt[1], pt[2]
+                    ),
+                )]);
+            }
+            let q = poly::Poly::one()
+                .sub(p)
+                .map_err(|_| vec![support.err(*loc, "expression too large")])?;
+            if let Err(pt) = q.check_nonneg() {
+                return Err(vec![support.err(
+                    *loc,
+                    format!(
+                        "persistence '{text}' exceeds 1 at p_k={}, p_mu={}, p_g={}",
+                        pt[0], pt[1], pt[2]
+                    ),
+                )]);
+            }
+            enc.expr(p)
+        }
+        None => 0,
+    };
+    let mut it = expanded.iter().map(|x| x.table.clone());
+    let mut next = || it.next().unwrap_or_default();
+    let tables = TableSet {
+        collision: next(),
+        friction: next(),
+        gravity: next(),
+        bond: next(),
+        support: next(),
+        exprs: enc.exprs,
+        persist,
+        hashes: sources
+            .iter()
+            .zip(RULE_FILES)
+            .map(|((_, b), n)| (n.to_string(), tables::fnv1a(b)))
+            .collect(),
+    };
+    Ok(Compiled {
+        tables,
+        files,
+        expanded,
+    })
+}
+
+/// Read and compile a rule directory.
+pub fn compile_dir(dir: &std::path::Path) -> Result<Compiled, Vec<RuleError>> {
+    let mut sources = Vec::new();
+    let mut errors = Vec::new();
+    for name in RULE_FILES {
+        let p = dir.join(name);
+        let shown = p.display().to_string();
+        match std::fs::metadata(&p) {
+            Ok(m) if m.len() as usize > parse::MAX_FILE_BYTES => {
+                errors.push(RuleError {
+                    path: shown,
+                    line: 1,
+                    col: 1,
+                    msg: format!(
+                        "file is {} bytes; rule files are limited to {} bytes",
+                        m.len(),
+                        parse::MAX_FILE_BYTES
+                    ),
+                    source_line: String::new(),
+                });
+                continue;
+            }
+            _ => {}
+        }
+        match std::fs::read(&p) {
+            Ok(b) => sources.push((shown, b)),
+            Err(e) => errors.push(RuleError {
+                path: shown,
+                line: 1,
+                col: 1,
+                msg: format!("cannot read: {e}"),
+                source_line: String::new(),
+            }),
+        }
+    }
+    if !errors.is_empty() {
+        return Err(errors);
+    }
+    compile(&sources)
+}

@@ -1,0 +1,130 @@
+//! The compact table encoding shared by the build-time generator and the runtime.
+//!
+//! An entry is one `u32`: `DET | outcome` when the input has a single certain outcome,
+//! `INVALID` for an input that cannot occur, otherwise an offset into `prog`, where
+//! `prog[off]` is the number of branches and each branch is a header
+//! `expr_id | n_outcomes << 16` followed by its outcome codes. A branch is chosen by comparing
+//! a uniform 32-bit number with cumulative thresholds computed once from the parameters;
+//! then one outcome is picked uniformly.
+
+use super::poly::Poly;
+
+pub const DET: u32 = 1 << 31;
+pub const INVALID: u32 = u32::MAX;
+
+/// One family's table. Node families: `n_ctx × 64 × 128` entries, index
+/// `(ctx * 64 + hb) * 128 + node`; bond: 48; support: 128.
+#[derive(Clone, Debug, PartialEq, Eq, Default)]
+pub struct FamilyTable {
+    /// Context bits (see `lattice::CTX_NAMES`) the table depends on, ascending.
+    pub ctx_bits: Vec<u8>,
+    pub n_ctx: u32,
+    pub entries: Vec<u32>,
+    pub prog: Vec<u32>,
+}
+
+impl FamilyTable {
+    /// Map a full 4-bit context value to this table's context index.
+    pub fn ctx_index(&self, full: u8) -> usize {
+        let mut i = 0;
+        for (k, b) in self.ctx_bits.iter().enumerate() {
+            if full & (1 << b) != 0 {
+                i |= 1 << k;
+            }
+        }
+        i
+    }
+    /// Branches of an entry: `(expr_id, outcomes)`.
+    pub fn branches(&self, entry: u32) -> Vec<(u32, Vec<u32>)> {
+        if entry == INVALID {
+            return vec![];
+        }
+        if entry & DET != 0 {
+            return vec![(1, vec![entry & !DET])];
+        }
+        let mut off = entry as usize;
+        let nb = self.prog[off] as usize;
+        off += 1;
+        let mut v = Vec::with_capacity(nb);
+        for _ in 0..nb {
+            let h = self.prog[off];
+            let n = (h >> 16) as usize;
+            v.push((h & 0xffff, self.prog[off + 1..off + 1 + n].to_vec()));
+            off += 1 + n;
+        }
+        v
+    }
+}
+
+/// Every table a run needs, with the expressions their branches refer to.
+#[derive(Clone, Debug, PartialEq, Eq, Default)]
+pub struct TableSet {
+    pub exprs: Vec<Poly>,
+    pub collision: FamilyTable,
+    pub friction: FamilyTable,
+    pub gravity: FamilyTable,
+    pub bond: FamilyTable,
+    pub support: FamilyTable,
+    /// Expression id of the probability that a fluidized flag persists one more update.
+    pub persist: u32,
+    /// (file name, FNV-1a 64 hash of its bytes), in family order.
+    pub hashes: Vec<(String, u64)>,
+}
+
+pub fn fnv1a(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf29ce484222325;
+    for b in bytes {
+        h ^= *b as u64;
+        h = h.wrapping_mul(0x100000001b3);
+    }
+    h
+}
+
+impl TableSet {
+    pub fn families(&self) -> [(&'static str, &FamilyTable); 5] {
+        [
+            ("collision", &self.collision),
+            ("friction", &self.friction),
+            ("gravity", &self.gravity),
+            ("bond", &self.bond),
+            ("support", &self.support),
+        ]
+    }
+    /// A canonical byte serialization (used to prove the build-time and run-time tables equal).
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut out = Vec::new();
+        let w32 = |o: &mut Vec<u8>, v: u32| o.extend_from_slice(&v.to_le_bytes());
+        w32(&mut out, self.exprs.len() as u32);
+        for e in &self.exprs {
+            w32(&mut out, e.terms.len() as u32);
+            for (m, c) in &e.terms {
+                out.extend_from_slice(m);
+                out.extend_from_slice(&c.num.to_le_bytes());
+                out.extend_from_slice(&c.den.to_le_bytes());
+            }
+        }
+        for (_, f) in self.families() {
+            w32(&mut out, f.ctx_bits.len() as u32);
+            out.extend_from_slice(&f.ctx_bits);
+            w32(&mut out, f.n_ctx);
+            w32(&mut out, f.entries.len() as u32);
+            for e in &f.entries {
+                w32(&mut out, *e);
+            }
+            w32(&mut out, f.prog.len() as u32);
+            for e in &f.prog {
+                w32(&mut out, *e);
+            }
+        }
+        w32(&mut out, self.persist);
+        out
+    }
+    /// Hash of the whole rule set (its files' bytes), as recorded in run outputs.
+    pub fn rules_hash(&self) -> u64 {
+        let mut h = 0xcbf29ce484222325u64;
+        for (n, v) in &self.hashes {
+            h = fnv1a(&[h.to_le_bytes().as_slice(), n.as_bytes(), &v.to_le_bytes()].concat());
+        }
+        h
+    }
+}

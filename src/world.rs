@@ -1,0 +1,263 @@
+//! The lattice: offset columns with vertical bonds (MODEL.md §1), a node byte and a
+//! half-bond byte per node, solid and sink geometry, and the conserved quantities.
+
+use crate::error::GmlgError;
+use crate::ruleset::lattice::*;
+
+/// Half-bond byte bit: the node is solid geometry (wall, floor).
+pub const SOLID: u8 = 1 << 6;
+/// Half-bond byte bit: the node is a sink (whatever enters is removed and counted).
+pub const SINK: u8 = 1 << 7;
+pub const GEOM: u8 = SOLID | SINK;
+
+/// Largest lattice accepted (nodes), so a typo cannot ask for all memory.
+pub const MAX_NODES: usize = 1 << 30;
+
+/// Columns per tile. Fixed (not derived from the thread count) so that the random streams,
+/// which are per tile, make a run independent of the number of threads.
+pub const TILE_COLS: usize = 16;
+
+/// Lattice state plus geometry and counters. Node (i, j) is stored at `i * height + j`
+/// (column-major), so a column's vertical bonds are contiguous and its parity is constant.
+#[derive(Clone, Debug)]
+pub struct World {
+    pub width: usize,
+    pub height: usize,
+    /// Periodic in both directions (no walls); otherwise off-lattice counts as solid.
+    pub periodic: bool,
+    /// Node byte: movers (bits 0..5), centre rest (bit 6), fluidized flag (bit 7).
+    pub node: Vec<u8>,
+    /// Half-bond rests (bits 0..5) and geometry (SOLID, SINK).
+    pub hb: Vec<u8>,
+    /// Updates done.
+    pub update: u64,
+    /// Particles removed by sinks so far, and the potential energy they carried.
+    pub outflow: u64,
+    pub outflow_potential: u64,
+    pub(crate) sinks: Vec<usize>,
+    pub(crate) scratch: Scratch,
+    /// Time spent per stage.
+    pub profile: crate::step::Profile,
+}
+
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Scratch {
+    pub bulk: Vec<u8>,
+    pub mid_node: Vec<u8>,
+    pub mid_hb: Vec<u8>,
+    pub spill: Vec<[u8; 2]>,
+}
+
+/// Conserved and dissipated quantities of a state.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Totals {
+    pub mass: u64,
+    pub momentum: (i64, i64),
+    pub kinetic: u64,
+    pub potential: u64,
+    pub fluidized: u64,
+}
+
+impl World {
+    /// An empty lattice with no geometry.
+    pub fn new(width: usize, height: usize, periodic: bool) -> Result<World, GmlgError> {
+        if width < 2 || height < 2 {
+            return Err(GmlgError::Size(format!(
+                "{width}×{height}: both sides must be at least 2"
+            )));
+        }
+        let n = width
+            .checked_mul(height)
+            .filter(|n| *n <= MAX_NODES)
+            .ok_or_else(|| {
+                GmlgError::Size(format!(
+                    "{width}×{height} nodes would need {:.1} GiB; the limit is {} nodes",
+                    (width as f64 * height as f64 * 5.0) / (1u64 << 30) as f64,
+                    MAX_NODES
+                ))
+            })?;
+        if periodic && width % 2 != 0 {
+            return Err(GmlgError::Size(format!(
+                "a periodic lattice needs an even width (got {width})"
+            )));
+        }
+        Ok(World {
+            width,
+            height,
+            periodic,
+            node: vec![0; n],
+            hb: vec![0; n],
+            update: 0,
+            outflow: 0,
+            outflow_potential: 0,
+            sinks: vec![],
+            scratch: Scratch::default(),
+            profile: Default::default(),
+        })
+    }
+
+    /// A closed box: solid walls in the first and last column, solid floor and ceiling rows.
+    pub fn closed_box(width: usize, height: usize) -> Result<World, GmlgError> {
+        let mut w = World::new(width, height, false)?;
+        if width < 3 || height < 3 {
+            return Err(GmlgError::Size(format!(
+                "{width}×{height}: a closed box needs at least 3×3"
+            )));
+        }
+        for i in 0..width {
+            for j in 0..height {
+                if i == 0 || i == width - 1 || j == 0 || j == height - 1 {
+                    w.set_solid(i, j);
+                }
+            }
+        }
+        Ok(w)
+    }
+
+    #[inline]
+    pub fn idx(&self, i: usize, j: usize) -> usize {
+        i * self.height + j
+    }
+
+    /// Height level 2j + (i mod 2), in half units: what potential energy counts.
+    #[inline]
+    pub fn level(&self, i: usize, j: usize) -> u64 {
+        2 * j as u64 + (i & 1) as u64
+    }
+
+    /// Neighbour of (i, j) in direction d, with periodic wrap; `None` off the lattice.
+    #[inline]
+    pub fn neighbour(&self, i: usize, j: usize, d: usize) -> Option<(usize, usize)> {
+        let odd = (i & 1) as isize;
+        let (di, dj): (isize, isize) = match d {
+            0 => (0, 1),
+            1 => (1, odd),
+            2 => (1, odd - 1),
+            3 => (0, -1),
+            4 => (-1, odd - 1),
+            _ => (-1, odd),
+        };
+        let (w, h) = (self.width as isize, self.height as isize);
+        let (mut ni, mut nj) = (i as isize + di, j as isize + dj);
+        if self.periodic {
+            ni = ni.rem_euclid(w);
+            nj = nj.rem_euclid(h);
+        } else if ni < 0 || nj < 0 || ni >= w || nj >= h {
+            return None;
+        }
+        Some((ni as usize, nj as usize))
+    }
+
+    pub fn set_solid(&mut self, i: usize, j: usize) {
+        let k = self.idx(i, j);
+        self.node[k] = 0;
+        self.hb[k] = SOLID;
+        self.sinks.retain(|s| *s != k);
+    }
+
+    pub fn set_sink(&mut self, i: usize, j: usize) {
+        let k = self.idx(i, j);
+        self.node[k] = 0;
+        self.hb[k] = SINK;
+        if !self.sinks.contains(&k) {
+            self.sinks.push(k);
+            self.sinks.sort();
+        }
+    }
+
+    pub fn is_solid(&self, i: usize, j: usize) -> bool {
+        self.hb[self.idx(i, j)] & SOLID != 0
+    }
+    pub fn is_fluid(&self, i: usize, j: usize) -> bool {
+        self.hb[self.idx(i, j)] & GEOM == 0
+    }
+
+    /// The particle content of a node.
+    pub fn state(&self, i: usize, j: usize) -> NodeState {
+        let k = self.idx(i, j);
+        NodeState::new(self.node[k], self.hb[k])
+    }
+
+    /// Put a particle configuration on a fluid node (keeps its fluidized flag clear).
+    pub fn set_state(&mut self, i: usize, j: usize, s: NodeState) {
+        let k = self.idx(i, j);
+        debug_assert!(self.hb[k] & GEOM == 0, "set_state on geometry");
+        self.node[k] = s.node & 0x7f;
+        self.hb[k] = (self.hb[k] & GEOM) | (s.hb & 0x3f);
+    }
+
+    pub fn totals(&self) -> Totals {
+        let mut t = Totals::default();
+        for i in 0..self.width {
+            for j in 0..self.height {
+                let k = self.idx(i, j);
+                let s = NodeState::new(self.node[k], self.hb[k]);
+                let m = s.mass() as u64;
+                t.mass += m;
+                t.kinetic += s.kinetic() as u64;
+                let p = s.momentum();
+                t.momentum.0 += p.0 as i64;
+                t.momentum.1 += p.1 as i64;
+                t.potential += m * self.level(i, j);
+                t.fluidized += (self.node[k] & FLUID != 0) as u64;
+            }
+        }
+        t
+    }
+
+    /// A 64-bit hash of the full state (node and half-bond bytes, dimensions, counters).
+    pub fn state_hash(&self) -> u64 {
+        let mut h = crate::ruleset::tables::fnv1a(
+            &[self.width.to_le_bytes(), self.height.to_le_bytes()].concat(),
+        );
+        for (a, b) in self.node.chunks(4096).zip(self.hb.chunks(4096)) {
+            h = crate::rng::splitmix(h ^ crate::ruleset::tables::fnv1a(a));
+            h = crate::rng::splitmix(h ^ crate::ruleset::tables::fnv1a(b));
+        }
+        crate::rng::splitmix(h ^ self.outflow)
+    }
+
+    /// Fill every fluid node at random: each of the seven node slots (six movers, centre) is
+    /// occupied with probability `density`; then each half-bond rest with probability
+    /// `rest_density` where the exclusion rule allows it (no mover arrived through it).
+    pub fn fill_random(
+        &mut self,
+        density: f64,
+        rest_density: f64,
+        seed: u64,
+    ) -> Result<(), GmlgError> {
+        for (name, v) in [("density", density), ("rest density", rest_density)] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(GmlgError::Value(format!("{name} {v} is outside [0, 1]")));
+            }
+        }
+        let mut rng = crate::rng::stream(seed, u64::MAX, 99, 0);
+        let t1 = (density * 4294967296.0) as u64;
+        let t2 = (rest_density * 4294967296.0) as u64;
+        for k in 0..self.node.len() {
+            if self.hb[k] & GEOM != 0 {
+                continue;
+            }
+            let mut n = 0u8;
+            for b in 0..7 {
+                if rng.next() >> 32 < t1 {
+                    n |= 1 << b;
+                }
+            }
+            let mut h = 0u8;
+            for d in 0..6 {
+                if n & (1 << opp(d)) == 0 && rng.next() >> 32 < t2 {
+                    h |= 1 << d;
+                }
+            }
+            self.node[k] = n;
+            self.hb[k] = h;
+        }
+        Ok(())
+    }
+
+    /// Number of tiles (column bands).
+    pub fn tiles(&self) -> usize {
+        self.width.div_ceil(TILE_COLS)
+    }
+}
