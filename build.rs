@@ -4,7 +4,7 @@
 //! at run time. A rule file that is malformed, breaks an invariant, conflicts or leaves an
 //! input uncovered stops the build with `path:line:column: message`.
 
-#[allow(dead_code)]
+#[allow(dead_code, unused_imports)]
 #[path = "src/ruleset/mod.rs"]
 mod ruleset;
 

@@ -1050,7 +1050,11 @@ fn encode_dist(
     }
     let mut branches: Vec<(u32, Vec<u32>)> = groups
         .iter()
-        .map(|(p, outs)| (enc.expr(p), outs.clone()))
+        .map(|(p, outs)| {
+            // A branch's probability is the total over its (equally likely) outcomes.
+            let total = p.scale(super::poly::Rat::int(outs.len() as i128)).expect("small polynomial");
+            (enc.expr(&total), outs.clone())
+        })
         .collect();
     branches.sort_by_key(|b| b.1[0]);
     let mut code = vec![branches.len() as u32];

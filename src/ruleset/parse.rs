@@ -665,10 +665,7 @@ impl Parser {
         if self.file.passes.is_empty() {
             self.file.passes.push(Pass {
                 name: "main".into(),
-                loc: Loc {
-                    line: self.line_no,
-                    col: 1,
-                },
+                loc: self.file.family_loc,
                 cases: vec![],
                 eaches: vec![],
                 default: None,

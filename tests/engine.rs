@@ -1,0 +1,225 @@
+//! Conservation, determinism and physical sanity of the update.
+
+use gmlg::ruleset::lattice::*;
+use gmlg::{Params, Rules, World, step};
+
+fn rules(p_k: f64, p_mu: f64, p_g: f64) -> Rules {
+    Rules::builtin(Params { p_k, p_mu, p_g }).unwrap()
+}
+
+fn pool(n: usize) -> rayon::ThreadPool {
+    rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap()
+}
+
+#[test]
+fn mass_is_exact_over_1e5_updates_in_a_closed_box_with_gravity_and_friction() {
+    let r = rules(0.5, 0.5, 0.1);
+    let mut w = World::closed_box(24, 24).unwrap();
+    w.fill_random(0.3, 0.1, 11).unwrap();
+    let m0 = w.totals().mass;
+    assert!(m0 > 500);
+    for t in 0..100_000u64 {
+        step(&mut w, &r, 11);
+        if t % 997 == 0 {
+            assert_eq!(w.totals().mass, m0, "mass changed at update {t}");
+        }
+        // Keep the box stirred: every 5000 updates kick every centre rest particle upward
+        // (a mass-preserving edit), so the 1e5 updates are not spent on a static pile.
+        if t % 5000 == 4999 {
+            for i in 1..23 {
+                for j in 1..23 {
+                    let s = w.state(i, j);
+                    if s.centre() && s.node & 1 == 0 && s.hb & (1 << 3) == 0 {
+                        w.set_state(i, j, NodeState::new((s.node & !CENTRE) | 1, s.hb));
+                    }
+                }
+            }
+            assert_eq!(w.totals().mass, m0);
+        }
+    }
+    assert_eq!(w.totals().mass, m0);
+}
+
+#[test]
+fn momentum_is_exact_in_a_periodic_box_without_gravity() {
+    let r = rules(0.5, 0.5, 0.0);
+    let mut w = World::new(48, 40, true).unwrap();
+    w.fill_random(0.35, 0.15, 5).unwrap();
+    let t0 = w.totals();
+    assert_ne!(t0.momentum, (0, 0));
+    for _ in 0..3000 {
+        step(&mut w, &r, 5);
+        let t = w.totals();
+        assert_eq!(t.momentum, t0.momentum);
+        assert_eq!(t.mass, t0.mass);
+    }
+}
+
+#[test]
+fn kinetic_energy_never_increases_when_fully_inelastic_without_gravity() {
+    let r = rules(0.0, 0.5, 0.0);
+    let mut w = World::closed_box(40, 40).unwrap();
+    w.fill_random(0.3, 0.1, 3).unwrap();
+    let mut k = w.totals().kinetic;
+    for _ in 0..2000 {
+        step(&mut w, &r, 3);
+        let k2 = w.totals().kinetic;
+        assert!(k2 <= k, "kinetic energy rose from {k} to {k2}");
+        k = k2;
+    }
+}
+
+#[test]
+fn elastic_gas_keeps_kinetic_energy_in_a_periodic_box() {
+    // p_k = 1, no gravity, nothing bulk (periodic): every rule conserves the movers.
+    let r = rules(1.0, 0.5, 0.0);
+    let mut w = World::new(32, 32, true).unwrap();
+    w.fill_random(0.3, 0.1, 9).unwrap();
+    let k0 = w.totals().kinetic;
+    for _ in 0..500 {
+        step(&mut w, &r, 9);
+    }
+    assert_eq!(w.totals().kinetic, k0);
+}
+
+fn run_hash(threads: usize, periodic: bool) -> u64 {
+    let r = rules(0.5, 0.5, 0.1);
+    let mut w = if periodic { World::new(96, 64, true).unwrap() } else { World::closed_box(100, 70).unwrap() };
+    w.fill_random(0.25, 0.05, 42).unwrap();
+    pool(threads).install(|| {
+        for _ in 0..300 {
+            step(&mut w, &r, 42);
+        }
+    });
+    w.state_hash()
+}
+
+#[test]
+fn same_seed_same_hash_on_1_2_and_4_threads() {
+    for periodic in [false, true] {
+        let h1 = run_hash(1, periodic);
+        assert_eq!(h1, run_hash(2, periodic), "periodic={periodic}");
+        assert_eq!(h1, run_hash(4, periodic), "periodic={periodic}");
+    }
+}
+
+#[test]
+fn different_seeds_differ() {
+    let r = rules(0.5, 0.5, 0.1);
+    let mut a = World::closed_box(40, 40).unwrap();
+    a.fill_random(0.3, 0.0, 1).unwrap();
+    let mut b = a.clone();
+    for _ in 0..50 {
+        step(&mut a, &r, 1);
+        step(&mut b, &r, 2);
+    }
+    assert_ne!(a.state_hash(), b.state_hash());
+}
+
+#[test]
+fn a_rest_particle_with_nothing_below_falls() {
+    let r = rules(0.5, 0.5, 0.5);
+    let mut w = World::closed_box(9, 30).unwrap();
+    w.set_state(4, 20, NodeState::new(CENTRE, 0));
+    let p0 = w.totals().potential;
+    let mut fell = false;
+    for _ in 0..200 {
+        step(&mut w, &r, 3);
+        if w.totals().potential < p0 {
+            fell = true;
+            break;
+        }
+    }
+    assert!(fell, "the grain never moved down");
+}
+
+#[test]
+fn a_grain_dropped_onto_the_floor_comes_to_rest_and_stays() {
+    let r = rules(0.5, 0.5, 0.2);
+    let mut w = World::closed_box(11, 30).unwrap();
+    w.set_state(5, 25, NodeState::new(1 << 3, 0)); // a mover heading down
+    let mut rest_at = None;
+    for t in 0..5000 {
+        step(&mut w, &r, 8);
+        let tot = w.totals();
+        assert_eq!(tot.mass, 1);
+        if tot.kinetic == 0 && tot.fluidized == 0 && rest_at.is_none() && tot.potential <= 3 {
+            rest_at = Some((t, w.state_hash()));
+        }
+    }
+    let (t, _) = rest_at.expect("the grain never came to rest on the floor");
+    let before = w.clone();
+    for _ in 0..1000 {
+        step(&mut w, &r, 8);
+    }
+    assert_eq!(w.totals(), before.totals(), "the grain moved again after resting (rest at {t})");
+    assert_eq!(w.node, before.node);
+    assert_eq!(w.hb, before.hb);
+}
+
+#[test]
+fn a_closed_box_under_gravity_settles_into_a_static_pile() {
+    let r = rules(0.5, 0.5, 0.1);
+    let mut w = World::closed_box(40, 40).unwrap();
+    w.fill_random(0.25, 0.0, 17).unwrap();
+    let m = w.totals().mass;
+    let mut settled = None;
+    for t in 0..20_000 {
+        step(&mut w, &r, 17);
+        let tot = w.totals();
+        if tot.kinetic == 0 && tot.fluidized == 0 {
+            let (_, loose) = gmlg::step::support_now(&w, &r, 17);
+            if loose == 0 {
+                settled = Some(t);
+                break;
+            }
+        }
+    }
+    let t = settled.expect("no static pile within 20000 updates");
+    assert!(t > 10);
+    assert_eq!(w.totals().mass, m);
+    assert!(w.totals().potential < m * 40, "the pile is not near the floor");
+}
+
+#[test]
+fn runtime_expansion_of_rules_equals_the_builtin_tables_byte_for_byte() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("rules");
+    let c = gmlg::ruleset::compile_dir(&dir).unwrap_or_else(|e| panic!("{e:?}"));
+    assert_eq!(c.tables.to_bytes(), gmlg::builtin::tables().to_bytes());
+    assert_eq!(c.tables.rules_hash(), gmlg::builtin::tables().rules_hash());
+    // And a run with the run-time tables gives the same state hash.
+    let p = Params { p_k: 0.5, p_mu: 0.5, p_g: 0.1 };
+    let a = Rules::from_dir(&dir, p).unwrap();
+    let b = Rules::builtin(p).unwrap();
+    let mut w1 = World::closed_box(50, 40).unwrap();
+    w1.fill_random(0.3, 0.05, 4).unwrap();
+    let mut w2 = w1.clone();
+    for _ in 0..200 {
+        step(&mut w1, &a, 4);
+        step(&mut w2, &b, 4);
+    }
+    assert_eq!(w1.state_hash(), w2.state_hash());
+}
+
+#[test]
+fn bad_parameters_and_sizes_are_typed_errors() {
+    assert!(matches!(
+        Rules::builtin(Params { p_k: 1.5, p_mu: 0.5, p_g: 0.1 }),
+        Err(gmlg::GmlgError::Probability { name: "p_k", .. })
+    ));
+    assert!(matches!(World::new(0, 10, false), Err(gmlg::GmlgError::Size(_))));
+    assert!(matches!(World::new(1 << 20, 1 << 20, false), Err(gmlg::GmlgError::Size(_))));
+    assert!(matches!(World::new(7, 10, true), Err(gmlg::GmlgError::Size(_))));
+}
+
+#[test]
+fn tables_footprint_is_pinned() {
+    let t = gmlg::builtin::tables();
+    assert_eq!(t.collision.entries.len(), 64 * 128);
+    assert_eq!(t.friction.entries.len(), 64 * 128 * t.friction.n_ctx as usize);
+    assert_eq!(t.gravity.entries.len(), 64 * 128 * 8);
+    assert_eq!(t.bond.entries.len(), 48);
+    assert_eq!(t.support.entries.len(), 128);
+    let bytes = t.to_bytes().len();
+    assert!(bytes < 1 << 20, "tables grew to {bytes} bytes");
+}
