@@ -23,7 +23,7 @@ pub struct Stream(pub Xoshiro256PlusPlus);
 
 impl Stream {
     #[inline(always)]
-    pub fn next(&mut self) -> u64 {
+    pub fn next_u64(&mut self) -> u64 {
         self.0.next_u64()
     }
 }

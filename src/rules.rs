@@ -140,7 +140,7 @@ impl Rules {
 
     #[inline]
     fn pick_prog(&self, prog: &[u32], mut off: usize, rng: &mut Stream) -> u32 {
-        let r = rng.next();
+        let r = rng.next_u64();
         let hi = r >> 32;
         let lo = r & 0xffff_ffff;
         let nb = prog[off] as usize;

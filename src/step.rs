@@ -141,10 +141,12 @@ fn context(g: Geo, node: &[u8], hb: &[u8], bulk: &[u8], i: usize, j: usize) -> u
     if sup(4) {
         c |= CTX_SUP_SW;
     }
-    if let Ok(q) = g.below(i, j, 3) {
-        if hb[q] & SOLID == 0 && node[q] & 0x7f == 0 && hb[q] & 0x3f == 0 {
-            c |= CTX_EMPTY_S;
-        }
+    if let Ok(q) = g.below(i, j, 3)
+        && hb[q] & SOLID == 0
+        && node[q] & 0x7f == 0
+        && hb[q] & 0x3f == 0
+    {
+        c |= CTX_EMPTY_S;
     }
     c
 }
@@ -177,7 +179,7 @@ fn node_tile(
             let mut h = hb[k] & 0x3f;
             let mut fl = false;
             if n & FLUID != 0 && rules.persist_thr > 0 {
-                fl = (rng.next() >> 32) < rules.persist_thr;
+                fl = (rng.next_u64() >> 32) < rules.persist_thr;
             }
             let mut s = n & 0x7f;
             let is_bulk = bulk[k] != 0;

@@ -76,7 +76,7 @@ impl World {
                     MAX_NODES
                 ))
             })?;
-        if periodic && width % 2 != 0 {
+        if periodic && !width.is_multiple_of(2) {
             return Err(GmlgError::Size(format!(
                 "a periodic lattice needs an even width (got {width})"
             )));
@@ -240,13 +240,13 @@ impl World {
             }
             let mut n = 0u8;
             for b in 0..7 {
-                if rng.next() >> 32 < t1 {
+                if rng.next_u64() >> 32 < t1 {
                     n |= 1 << b;
                 }
             }
             let mut h = 0u8;
             for d in 0..6 {
-                if n & (1 << opp(d)) == 0 && rng.next() >> 32 < t2 {
+                if n & (1 << opp(d)) == 0 && rng.next_u64() >> 32 < t2 {
                     h |= 1 << d;
                 }
             }

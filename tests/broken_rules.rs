@@ -8,7 +8,9 @@ use std::path::Path;
 fn first_error(path: &str, bytes: &[u8]) -> Option<String> {
     match parse_file(path, bytes) {
         Err(e) => Some(e.to_string()),
-        Ok(f) => expand_family(&f, &mut Encoder::new()).err().map(|e| e.to_string()),
+        Ok(f) => expand_family(&f, &mut Encoder::new())
+            .err()
+            .map(|e| e.to_string()),
     }
 }
 
@@ -17,7 +19,10 @@ fn every_broken_file_gives_its_exact_error() {
     let dir = Path::new("tests/broken");
     let mut n = 0;
     let mut failures = Vec::new();
-    let mut names: Vec<_> = std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().path()).collect();
+    let mut names: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
     names.sort();
     for p in names {
         if p.extension().and_then(|e| e.to_str()) != Some("rules") {

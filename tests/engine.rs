@@ -8,7 +8,10 @@ fn rules(p_k: f64, p_mu: f64, p_g: f64) -> Rules {
 }
 
 fn pool(n: usize) -> rayon::ThreadPool {
-    rayon::ThreadPoolBuilder::new().num_threads(n).build().unwrap()
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build()
+        .unwrap()
 }
 
 #[test]
@@ -84,7 +87,11 @@ fn elastic_gas_keeps_kinetic_energy_in_a_periodic_box() {
 
 fn run_hash(threads: usize, periodic: bool) -> u64 {
     let r = rules(0.5, 0.5, 0.1);
-    let mut w = if periodic { World::new(96, 64, true).unwrap() } else { World::closed_box(100, 70).unwrap() };
+    let mut w = if periodic {
+        World::new(96, 64, true).unwrap()
+    } else {
+        World::closed_box(100, 70).unwrap()
+    };
     w.fill_random(0.25, 0.05, 42).unwrap();
     pool(threads).install(|| {
         for _ in 0..300 {
@@ -152,7 +159,11 @@ fn a_grain_dropped_onto_the_floor_comes_to_rest_and_stays() {
     for _ in 0..1000 {
         step(&mut w, &r, 8);
     }
-    assert_eq!(w.totals(), before.totals(), "the grain moved again after resting (rest at {t})");
+    assert_eq!(
+        w.totals(),
+        before.totals(),
+        "the grain moved again after resting (rest at {t})"
+    );
     assert_eq!(w.node, before.node);
     assert_eq!(w.hb, before.hb);
 }
@@ -178,7 +189,10 @@ fn a_closed_box_under_gravity_settles_into_a_static_pile() {
     let t = settled.expect("no static pile within 20000 updates");
     assert!(t > 10);
     assert_eq!(w.totals().mass, m);
-    assert!(w.totals().potential < m * 40, "the pile is not near the floor");
+    assert!(
+        w.totals().potential < m * 40,
+        "the pile is not near the floor"
+    );
 }
 
 #[test]
@@ -188,7 +202,11 @@ fn runtime_expansion_of_rules_equals_the_builtin_tables_byte_for_byte() {
     assert_eq!(c.tables.to_bytes(), gmlg::builtin::tables().to_bytes());
     assert_eq!(c.tables.rules_hash(), gmlg::builtin::tables().rules_hash());
     // And a run with the run-time tables gives the same state hash.
-    let p = Params { p_k: 0.5, p_mu: 0.5, p_g: 0.1 };
+    let p = Params {
+        p_k: 0.5,
+        p_mu: 0.5,
+        p_g: 0.1,
+    };
     let a = Rules::from_dir(&dir, p).unwrap();
     let b = Rules::builtin(p).unwrap();
     let mut w1 = World::closed_box(50, 40).unwrap();
@@ -204,19 +222,35 @@ fn runtime_expansion_of_rules_equals_the_builtin_tables_byte_for_byte() {
 #[test]
 fn bad_parameters_and_sizes_are_typed_errors() {
     assert!(matches!(
-        Rules::builtin(Params { p_k: 1.5, p_mu: 0.5, p_g: 0.1 }),
+        Rules::builtin(Params {
+            p_k: 1.5,
+            p_mu: 0.5,
+            p_g: 0.1
+        }),
         Err(gmlg::GmlgError::Probability { name: "p_k", .. })
     ));
-    assert!(matches!(World::new(0, 10, false), Err(gmlg::GmlgError::Size(_))));
-    assert!(matches!(World::new(1 << 20, 1 << 20, false), Err(gmlg::GmlgError::Size(_))));
-    assert!(matches!(World::new(7, 10, true), Err(gmlg::GmlgError::Size(_))));
+    assert!(matches!(
+        World::new(0, 10, false),
+        Err(gmlg::GmlgError::Size(_))
+    ));
+    assert!(matches!(
+        World::new(1 << 20, 1 << 20, false),
+        Err(gmlg::GmlgError::Size(_))
+    ));
+    assert!(matches!(
+        World::new(7, 10, true),
+        Err(gmlg::GmlgError::Size(_))
+    ));
 }
 
 #[test]
 fn tables_footprint_is_pinned() {
     let t = gmlg::builtin::tables();
     assert_eq!(t.collision.entries.len(), 64 * 128);
-    assert_eq!(t.friction.entries.len(), 64 * 128 * t.friction.n_ctx as usize);
+    assert_eq!(
+        t.friction.entries.len(),
+        64 * 128 * t.friction.n_ctx as usize
+    );
     assert_eq!(t.gravity.entries.len(), 64 * 128 * 8);
     assert_eq!(t.bond.entries.len(), 48);
     assert_eq!(t.support.entries.len(), 128);

@@ -51,7 +51,10 @@ fn all_states() -> impl Iterator<Item = NodeState> {
 fn ref_exchange(s: NodeState) -> Vec<u32> {
     let b = s.movers() & s.hb;
     let kept = s.hb & !b;
-    let arrivals: u8 = (0..6).filter(|d| b & (1 << d) != 0).map(|d| 1u8 << opp(d)).fold(0, |a, x| a | x);
+    let arrivals: u8 = (0..6)
+        .filter(|d| b & (1 << d) != 0)
+        .map(|d| 1u8 << opp(d))
+        .fold(0, |a, x| a | x);
     all_states()
         .filter(|o| {
             o.movers() == s.movers()
@@ -76,11 +79,19 @@ fn ref_elastic(s: NodeState) -> Vec<u32> {
         })
         .collect();
     let pick: Vec<u32> = if allowed.len() >= 2 {
-        allowed.iter().filter(|o| **o != s).map(|o| o.encode(false)).collect()
+        allowed
+            .iter()
+            .filter(|o| **o != s)
+            .map(|o| o.encode(false))
+            .collect()
     } else {
         allowed.iter().map(|o| o.encode(false)).collect()
     };
-    if pick.is_empty() { ref_exchange(s) } else { pick }
+    if pick.is_empty() {
+        ref_exchange(s)
+    } else {
+        pick
+    }
 }
 
 fn ref_inelastic(s: NodeState) -> Vec<u32> {
@@ -90,7 +101,10 @@ fn ref_inelastic(s: NodeState) -> Vec<u32> {
     let cands: Vec<NodeState> = all_states()
         .filter(|o| {
             let stopped = s.movers() & !o.movers();
-            let arrivals: u8 = (0..6).filter(|d| stopped & (1 << d) != 0).map(|d| 1u8 << opp(d)).fold(0, |a, x| a | x);
+            let arrivals: u8 = (0..6)
+                .filter(|d| stopped & (1 << d) != 0)
+                .map(|d| 1u8 << opp(d))
+                .fold(0, |a, x| a | x);
             let new_hb = o.hb & !s.hb;
             o.mass() == s.mass()
                 && o.momentum() == s.momentum()
@@ -102,7 +116,11 @@ fn ref_inelastic(s: NodeState) -> Vec<u32> {
         })
         .collect();
     match cands.iter().map(|o| o.kinetic()).min() {
-        Some(k) => cands.iter().filter(|o| o.kinetic() == k).map(|o| o.encode(false)).collect(),
+        Some(k) => cands
+            .iter()
+            .filter(|o| o.kinetic() == k)
+            .map(|o| o.encode(false))
+            .collect(),
         None => ref_exchange(s),
     }
 }
@@ -127,7 +145,10 @@ fn ref_friction(s: NodeState, x: [f64; 3]) -> Dist {
         let n = m.count_ones() as i32;
         let p = x[1].powi(k) * (1.0 - x[1]).powi(n - k);
         let fl = stop != m;
-        let arrivals: u8 = (0..6).filter(|d| stop & (1 << d) != 0).map(|d| 1u8 << opp(d)).fold(0, |a, x| a | x);
+        let arrivals: u8 = (0..6)
+            .filter(|d| stop & (1 << d) != 0)
+            .map(|d| 1u8 << opp(d))
+            .fold(0, |a, x| a | x);
         let outs: Vec<u32> = all_states()
             .filter(|o| {
                 o.movers() == m & !stop
@@ -238,15 +259,23 @@ fn ref_gravity(s: NodeState, ctx: u8, x: [f64; 3]) -> Dist {
 }
 
 fn compare(family: &str, input: String, got: Option<Dist>, want: Dist) -> Option<String> {
-    if DEVIATIONS.iter().any(|(f, i, _)| *f == family && *i == input) {
+    if DEVIATIONS
+        .iter()
+        .any(|(f, i, _)| *f == family && *i == input)
+    {
         return None;
     }
     let got = got.expect("valid input has an entry");
     let keys: std::collections::BTreeSet<u32> = got.keys().chain(want.keys()).copied().collect();
     for k in keys {
-        let (a, b) = (got.get(&k).copied().unwrap_or(0.0), want.get(&k).copied().unwrap_or(0.0));
+        let (a, b) = (
+            got.get(&k).copied().unwrap_or(0.0),
+            want.get(&k).copied().unwrap_or(0.0),
+        );
         if (a - b).abs() > 1e-9 {
-            return Some(format!("{family} {input}: outcome {k:#x} table {a} reference {b}; table {got:?} reference {want:?}"));
+            return Some(format!(
+                "{family} {input}: outcome {k:#x} table {a} reference {b}; table {got:?} reference {want:?}"
+            ));
         }
     }
     None
@@ -268,19 +297,39 @@ fn collision_and_friction_tables_match_principles() {
     for i in 0..NODE_INPUTS {
         let s = NodeState::from_index(i);
         let valid = s.valid_arrived();
-        assert_eq!(valid, set.collision.entries[i] != INVALID, "validity of {}", s.notation());
+        assert_eq!(
+            valid,
+            set.collision.entries[i] != INVALID,
+            "validity of {}",
+            s.notation()
+        );
         if !valid {
             continue;
         }
         for x in POINTS {
-            errs.extend(compare("collision", s.notation(), table_dist(set, &set.collision, i, x), ref_collision(s, x)));
+            errs.extend(compare(
+                "collision",
+                s.notation(),
+                table_dist(set, &set.collision, i, x),
+                ref_collision(s, x),
+            ));
             let fi = set.friction.ctx_index(0) * NODE_INPUTS + i;
-            errs.extend(compare("friction", s.notation(), table_dist(set, &set.friction, fi, x), ref_friction(s, x)));
+            errs.extend(compare(
+                "friction",
+                s.notation(),
+                table_dist(set, &set.friction, fi, x),
+                ref_friction(s, x),
+            ));
             checked += 1;
         }
     }
     assert!(checked > 4000);
-    assert!(errs.is_empty(), "{} mismatches, first: {}", errs.len(), errs[0]);
+    assert!(
+        errs.is_empty(),
+        "{} mismatches, first: {}",
+        errs.len(),
+        errs[0]
+    );
 }
 
 #[test]
@@ -299,10 +348,20 @@ fn gravity_table_matches_principles() {
                 continue;
             }
             let x = POINTS[(i + ctx as usize) % 3];
-            errs.extend(compare("gravity", format!("{} ctx {ctx}", s.notation()), table_dist(set, &set.gravity, idx, x), ref_gravity(s, ctx, x)));
+            errs.extend(compare(
+                "gravity",
+                format!("{} ctx {ctx}", s.notation()),
+                table_dist(set, &set.gravity, idx, x),
+                ref_gravity(s, ctx, x),
+            ));
         }
     }
-    assert!(errs.is_empty(), "{} mismatches, first: {}", errs.len(), errs[0]);
+    assert!(
+        errs.is_empty(),
+        "{} mismatches, first: {}",
+        errs.len(),
+        errs[0]
+    );
 }
 
 #[test]
@@ -313,9 +372,14 @@ fn bond_table_matches_model() {
         for x in POINTS {
             let (pk, pmu) = (x[0], x[1]);
             let mut want = Dist::new();
-            let mut put = |a: u8, b: u8, fx: bool, fy: bool, p: f64| *want.entry(bond_out(a, b, fx, fy)).or_default() += p;
+            let mut put = |a: u8, b: u8, fx: bool, fy: bool, p: f64| {
+                *want.entry(bond_out(a, b, fx, fy)).or_default() += p
+            };
             match (xs, ys) {
-                (SIDE_EMPTY, SIDE_EMPTY) | (SIDE_R, SIDE_EMPTY) | (SIDE_EMPTY, SIDE_R) | (SIDE_R, SIDE_R) => put(xs, ys, false, false, 1.0),
+                (SIDE_EMPTY, SIDE_EMPTY)
+                | (SIDE_R, SIDE_EMPTY)
+                | (SIDE_EMPTY, SIDE_R)
+                | (SIDE_R, SIDE_R) => put(xs, ys, false, false, 1.0),
                 (SIDE_EMPTY, SIDE_W) | (SIDE_R, SIDE_W) => put(xs, SIDE_W, false, false, 1.0),
                 (SIDE_M, SIDE_EMPTY) => put(SIDE_EMPTY, SIDE_A, false, false, 1.0),
                 (SIDE_EMPTY, SIDE_M) => put(SIDE_A, SIDE_EMPTY, false, false, 1.0),
@@ -340,7 +404,10 @@ fn bond_table_matches_model() {
                 _ => unreachable!(),
             }
             want.retain(|_, p| *p > 1e-15);
-            let input = format!("{} {} {bx} {by}", BOND_IN_NAMES[xs as usize], BOND_IN_NAMES[ys as usize]);
+            let input = format!(
+                "{} {} {bx} {by}",
+                BOND_IN_NAMES[xs as usize], BOND_IN_NAMES[ys as usize]
+            );
             if let Some(e) = compare("bond", input, table_dist(set, &set.bond, i, x), want) {
                 panic!("{e}");
             }
@@ -356,9 +423,17 @@ fn support_table_matches_model() {
         let cls = |k: usize| (i >> k) & 3;
         let firm = |c: usize| c == 1 || c == 2; // solid or (undisturbed) bulk
         let (se, s, sw) = (firm(cls(1)), firm(cls(3)), firm(cls(5)));
-        let bulk = if fluid { se && sw } else { (se as u8 + s as u8 + sw as u8) >= 2 };
+        let bulk = if fluid {
+            se && sw
+        } else {
+            (se as u8 + s as u8 + sw as u8) >= 2
+        };
         let d = table_dist(set, &set.support, i, POINTS[0]).expect("entry");
-        assert_eq!(d.get(&1).copied().unwrap_or(0.0) > 0.5, bulk, "support input {i:#b}");
+        assert_eq!(
+            d.get(&1).copied().unwrap_or(0.0) > 0.5,
+            bulk,
+            "support input {i:#b}"
+        );
     }
 }
 
@@ -384,7 +459,11 @@ fn paper_figure_cases_are_in_the_tables() {
     assert_eq!(d.len(), 4);
     assert!((d[&st(0b10010, 0).encode(false)] - 0.2).abs() < 1e-12); // NE SW
     assert!((d[&st(0b100100, 0).encode(false)] - 0.2).abs() < 1e-12); // SE NW
-    let stopped: f64 = d.iter().filter(|(k, _)| *k & 0x3f == 0).map(|(_, p)| p).sum();
+    let stopped: f64 = d
+        .iter()
+        .filter(|(k, _)| *k & 0x3f == 0)
+        .map(|(_, p)| p)
+        .sum();
     assert!((stopped - 0.6).abs() < 1e-12);
     // Fig. 1(b): one pair blocked, the other with p_k.
     let d = table_dist(set, &set.collision, idx("N S rNE"), x).unwrap();

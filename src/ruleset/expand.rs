@@ -189,10 +189,10 @@ pub fn place(s: NodeState, stoppers: u8) -> Vec<NodeState> {
     if !base.centre() {
         for &c in &dirs {
             let st = NodeState::new(base.node | CENTRE, base.hb);
-            if let Some(st) = put(st, Some(c)) {
-                if !out.contains(&st) {
-                    out.push(st);
-                }
+            if let Some(st) = put(st, Some(c))
+                && !out.contains(&st)
+            {
+                out.push(st);
             }
         }
     } else if let Some(st) = put(base, None) {
@@ -801,10 +801,11 @@ fn prepare_pass(fc: &FamilyCtx, pass: &Pass) -> Result<PassX, RuleError> {
         let probs: Vec<(&Poly, Loc)> = c.branches.iter().map(|b| (&b.prob, b.loc)).collect();
         fc.check_branch_sum(&probs, c.loc, &format!("case '{}'", c.name))?;
         let sym = c.symmetry.unwrap_or(f.symmetry);
-        if let Pattern::Node(n) = pat {
-            if n.ctx_care != 0 && sym == SymSpec::D6 {
-                return Err(fc.err(c.loc, format!("case '{}' depends on the context (gravity's direction) and cannot be rotated: give it `symmetry mirror` or `symmetry none`", c.name)));
-            }
+        if let Pattern::Node(n) = pat
+            && n.ctx_care != 0
+            && sym == SymSpec::D6
+        {
+            return Err(fc.err(c.loc, format!("case '{}' depends on the context (gravity's direction) and cannot be rotated: give it `symmetry mirror` or `symmetry none`", c.name)));
         }
         for g in sym_group(sym) {
             xcases.push(XCase {
@@ -1052,7 +1053,9 @@ fn encode_dist(
         .iter()
         .map(|(p, outs)| {
             // A branch's probability is the total over its (equally likely) outcomes.
-            let total = p.scale(super::poly::Rat::int(outs.len() as i128)).expect("small polynomial");
+            let total = p
+                .scale(super::poly::Rat::int(outs.len() as i128))
+                .expect("small polynomial");
             (enc.expr(&total), outs.clone())
         })
         .collect();

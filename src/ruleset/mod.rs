@@ -4,6 +4,9 @@
 //! `rules/` into static tables) and into the library (which audits rule sets and loads
 //! edited ones at run time). Both therefore produce the same tables from the same files.
 
+// Loops over the six directions index several arrays at once; an index reads clearest.
+#![allow(clippy::needless_range_loop)]
+
 pub mod expand;
 pub mod lattice;
 pub mod parse;

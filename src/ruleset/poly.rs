@@ -25,6 +25,7 @@ pub struct Rat {
     pub den: i128,
 }
 
+#[allow(clippy::should_implement_trait)]
 impl Rat {
     pub const ZERO: Rat = Rat { num: 0, den: 1 };
     pub const ONE: Rat = Rat { num: 1, den: 1 };
@@ -89,6 +90,7 @@ pub struct Poly {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Overflow;
 
+#[allow(clippy::should_implement_trait)]
 impl Poly {
     pub fn zero() -> Poly {
         Poly::default()
