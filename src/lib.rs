@@ -4,10 +4,15 @@
 //! selectors, in parallel and bit-identically for a seed whatever the number of threads.
 
 pub mod builtin;
+pub mod driver;
 pub mod error;
+pub mod gates;
+pub mod pile;
+pub mod render;
 pub mod rng;
 pub mod rules;
 pub mod ruleset;
+pub mod silo;
 pub mod step;
 pub mod world;
 

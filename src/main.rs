@@ -28,6 +28,12 @@ struct Cli {
 enum Cmd {
     /// Fill a box with a random gas and run it: conserved quantities, state hash, throughput.
     Gas(GasArgs),
+    /// The half-pile avalanche experiment: grains dropped one by one near the closed wall.
+    Pile(PileArgs),
+    /// Steady filling of a closed silo: angle of repose and of marginal stability.
+    Silo(SiloArgs),
+    /// Run the calibration gates (MODEL.md §10) on a rule set: does it make a pile like the paper's?
+    Gates(GatesArgs),
     /// Check, show and inspect rule sets.
     #[command(subcommand)]
     Rules(RulesCmd),
@@ -104,6 +110,122 @@ struct GasArgs {
     profile: bool,
     #[command(flatten)]
     params: ParamArgs,
+}
+
+#[derive(Args)]
+#[command(
+    after_help = "Outputs in --out DIR: grains.csv (one row per grain after warm-up: grain, mass, lifetime, \
+outflow, dissipated, potential, peak_movers, capped), run.json (parameters, seed, rules hash, version, totals, \
+throughput), pile.png (the final pile). A checkpoint.json is written atomically every --checkpoint-every seconds and \
+on Ctrl-C; `gmlg pile --resume DIR` continues and gives exactly the grains.csv of an uninterrupted run."
+)]
+struct PileArgs {
+    /// L: support columns (the box also has a wall column and a sink column).
+    #[arg(long, default_value_t = 24)]
+    size: usize,
+    /// Grains to measure after the warm-up.
+    #[arg(long, default_value_t = 2000)]
+    grains: u64,
+    /// Warm-up before measuring: a number of grains, or `auto` (windows of w = max(100, 5·L) grains;
+    /// stationary after the first window in which ≥ 80% of the grains left through the rim and the mean pile mass
+    /// differs by ≤ 2% from the previous window's; at most 100 windows).
+    #[arg(long, default_value = "auto")]
+    warmup: String,
+    /// Cap K on updates per grain; a grain that hits it is flagged in grains.csv and counted in run.json.
+    #[arg(long, default_value_t = 100_000)]
+    max_updates_per_grain: u64,
+    /// Seed of every random stream.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Worker threads (results do not depend on it; small piles run fastest on 1).
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
+    /// Output directory.
+    #[arg(long, default_value = "pile-out")]
+    out: PathBuf,
+    /// Overwrite an existing output directory.
+    #[arg(long)]
+    force: bool,
+    /// Continue the interrupted run in DIR (all other settings come from its checkpoint).
+    #[arg(long, value_name = "DIR")]
+    resume: Option<PathBuf>,
+    /// Seconds between checkpoints.
+    #[arg(long, default_value_t = 180)]
+    checkpoint_every: u64,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+    #[command(flatten)]
+    params: ParamArgs,
+}
+
+#[derive(Args)]
+struct SiloArgs {
+    /// Interior columns of the silo.
+    #[arg(long, default_value_t = 40)]
+    width: usize,
+    /// Grains to pour.
+    #[arg(long, default_value_t = 3000)]
+    grains: u64,
+    /// Updates between two poured grains.
+    #[arg(long, default_value_t = 10)]
+    interval: u64,
+    /// Grains between slope measurements.
+    #[arg(long, default_value_t = 10)]
+    sample_every: u64,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
+    /// Output directory (slope.csv, angle.json, silo.png).
+    #[arg(long, default_value = "silo-out")]
+    out: PathBuf,
+    #[arg(long)]
+    force: bool,
+    #[arg(long)]
+    quiet: bool,
+    #[command(flatten)]
+    params: ParamArgs,
+}
+
+#[derive(Args)]
+#[command(
+    after_help = "G1: a stationary half-pile for every p_mu (no tower reaching the drop zone, no flat layer with a mean \
+angle below 15°). G2: mean surface angle ≥ 30° at every p_mu, rising with p_mu (within 1°), and the marginal-stability \
+spread (mean pre-avalanche slope minus mean slope) larger at the highest p_mu than at the lowest. G3 (L ≥ 40): largest \
+droplet ≥ 5% of the mean pile mass, CV of the outflow per grain ≥ 2, at least 3 such large droplets with intervals of CV < 1."
+)]
+struct GatesArgs {
+    /// A small run (L = 24, p_mu 0.2/0.5/0.8, 600 + 800 grains): a minute or so; G3 is not judged.
+    #[arg(long)]
+    quick: bool,
+    /// Sizes L (comma-separated); default 24,48 (quick: 24).
+    #[arg(long, value_delimiter = ',')]
+    sizes: Option<Vec<usize>>,
+    /// Friction values (comma-separated); default 0.2,0.35,0.5,0.65,0.8 (quick: 0.2,0.5,0.8).
+    #[arg(long, value_delimiter = ',')]
+    pmu: Option<Vec<f64>>,
+    /// Grains measured per run (after the warm-up).
+    #[arg(long)]
+    grains: Option<u64>,
+    /// Warm-up grains per run.
+    #[arg(long)]
+    warmup: Option<u64>,
+    #[arg(long = "pk", default_value_t = 0.5)]
+    p_k: f64,
+    #[arg(long = "pg", default_value_t = 0.1)]
+    p_g: f64,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Rule directory to judge (default: the built-in rules).
+    #[arg(long)]
+    rules: Option<PathBuf>,
+    /// Worker threads (runs are independent and go in parallel).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Print JSON instead of the table.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Subcommand)]
@@ -269,6 +391,319 @@ fn gas(a: GasArgs) -> Result<()> {
     Ok(())
 }
 
+fn bar(total: u64, quiet: bool, unit: &str) -> indicatif::ProgressBar {
+    if quiet {
+        return indicatif::ProgressBar::hidden();
+    }
+    let b = if total > 0 {
+        indicatif::ProgressBar::new(total)
+    } else {
+        indicatif::ProgressBar::new_spinner()
+    };
+    let tmpl = if total > 0 {
+        format!(
+            "{{prefix}} [{{elapsed_precise}}] {{wide_bar}} {{pos}}/{{len}} {unit} ({{per_sec}}, ETA {{eta}})"
+        )
+    } else {
+        format!("{{prefix}} [{{elapsed_precise}}] {{spinner}} {{pos}} {unit} ({{per_sec}})")
+    };
+    b.set_style(indicatif::ProgressStyle::with_template(&tmpl).expect("template"));
+    b
+}
+
+fn pile(a: PileArgs) -> Result<()> {
+    use gmlg::driver::*;
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    {
+        let s = stop.clone();
+        let _ = ctrlc::set_handler(move || s.store(true, std::sync::atomic::Ordering::Relaxed));
+    }
+    let (opts, rules, resume) = if let Some(dir) = &a.resume {
+        let c = read_checkpoint(dir).unwrap_or_else(|e| usage(e));
+        let state: DriverState = serde_json::from_value(c.driver.clone())
+            .unwrap_or_else(|e| usage(format!("checkpoint: {e}")));
+        let prev: serde_json::Value = std::fs::read(dir.join("options.json"))
+            .ok()
+            .and_then(|b| serde_json::from_slice(&b).ok())
+            .unwrap_or_else(|| usage(format!("{}: options.json missing", dir.display())));
+        let grains = prev["grains"].as_u64().unwrap_or(a.grains);
+        let warmup = if prev["warmup"].as_str() == Some("auto") {
+            Warmup::Auto
+        } else {
+            Warmup::Grains(
+                prev["warmup"]
+                    .as_str()
+                    .and_then(|s| s.parse().ok())
+                    .unwrap_or(0),
+            )
+        };
+        let rules_dir = prev["rules"].as_str().map(PathBuf::from);
+        let pa = ParamArgs {
+            p_k: c.params.p_k,
+            p_mu: c.params.p_mu,
+            p_g: c.params.p_g,
+            rules: rules_dir.clone(),
+        };
+        let rules = load_rules(&pa)?;
+        let _ = state;
+        let opts = RunOptions {
+            cfg: c.cfg.clone(),
+            grains,
+            warmup,
+            out: dir.clone(),
+            checkpoint_every: std::time::Duration::from_secs(a.checkpoint_every),
+            rules_dir,
+            threads: a.threads,
+        };
+        (opts, rules, Some(c))
+    } else {
+        let warmup =
+            match a.warmup.as_str() {
+                "auto" => Warmup::Auto,
+                s => Warmup::Grains(s.parse().unwrap_or_else(|_| {
+                    usage(format!("--warmup {s}: a number of grains or `auto`"))
+                })),
+            };
+        let mut cfg = gmlg::pile::PileConfig::new(a.size, a.seed);
+        cfg.max_updates_per_grain = a.max_updates_per_grain;
+        if let Err(e) = cfg.validate() {
+            usage(e);
+        }
+        if a.threads == 0 {
+            usage("--threads 0: at least one thread is needed");
+        }
+        let rules = load_rules(&a.params)?;
+        prepare_out_dir(&a.out, a.force).unwrap_or_else(|e| usage(e));
+        let opts_json = serde_json::json!({"grains": a.grains, "warmup": a.warmup, "rules": a.params.rules.as_ref().map(|p| p.display().to_string())});
+        std::fs::write(a.out.join("options.json"), opts_json.to_string())?;
+        let opts = RunOptions {
+            cfg,
+            grains: a.grains,
+            warmup,
+            out: a.out.clone(),
+            checkpoint_every: std::time::Duration::from_secs(a.checkpoint_every),
+            rules_dir: a.params.rules.clone(),
+            threads: a.threads,
+        };
+        (opts, rules, None)
+    };
+    let warm = bar(
+        if let Warmup::Grains(n) = opts.warmup {
+            n
+        } else {
+            0
+        },
+        a.quiet,
+        "grains",
+    );
+    warm.set_prefix("warm-up");
+    let meas = std::sync::Mutex::new(None::<indicatif::ProgressBar>);
+    let progress = |done: u64, total: u64, warming: bool| {
+        if warming {
+            warm.set_position(done);
+        } else {
+            let mut m = meas.lock().expect("bar");
+            let b = m.get_or_insert_with(|| {
+                warm.finish_and_clear();
+                let b = bar(total, a.quiet, "grains");
+                b.set_prefix(format!("L={} measuring", opts.cfg.size));
+                b
+            });
+            b.set_position(done);
+        }
+    };
+    let p = pool(Some(opts.threads));
+    let summary = p.install(|| run_pile(&opts, &rules, resume, &stop, &progress));
+    if let Some(b) = meas.lock().expect("bar").as_ref() {
+        b.finish();
+    }
+    let summary = match summary {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("error: {e}");
+            std::process::exit(1);
+        }
+    };
+    if summary.interrupted {
+        eprintln!(
+            "interrupted: checkpoint written; continue with `gmlg pile --resume {}`",
+            opts.out.display()
+        );
+        std::process::exit(130);
+    }
+    if !a.quiet {
+        println!(
+            "L={} {} grains measured after {} warm-up grains: {} capped, outflow {}, final mass {}; {:.1} s, {:.1} grains/s, {:.0} updates/s -> {}",
+            summary.size,
+            summary.grains_measured,
+            summary.warmup_grains,
+            summary.grains_capped,
+            summary.outflow_measured,
+            summary.mass_final,
+            summary.wall_seconds,
+            summary.grains_per_second,
+            summary.updates_per_second,
+            opts.out.display()
+        );
+    }
+    Ok(())
+}
+
+fn silo(a: SiloArgs) -> Result<()> {
+    let mut cfg = gmlg::silo::SiloConfig::new(a.width, a.grains, a.seed);
+    cfg.interval = a.interval;
+    cfg.sample_every = a.sample_every;
+    if let Err(e) = cfg.validate() {
+        usage(e);
+    }
+    if a.threads == 0 {
+        usage("--threads 0: at least one thread is needed");
+    }
+    let rules = load_rules(&a.params)?;
+    gmlg::driver::prepare_out_dir(&a.out, a.force).unwrap_or_else(|e| usage(e));
+    let b = bar(a.grains, a.quiet, "grains");
+    b.set_prefix(format!("silo W={}", a.width));
+    let t = Instant::now();
+    let (w, samples) = pool(Some(a.threads))
+        .install(|| gmlg::silo::run_silo(&cfg, &rules, &|g| b.set_position(g)))?;
+    b.finish_and_clear();
+    let mut csv = String::from("grain,update,angle_deg\n");
+    for s in &samples {
+        csv.push_str(&format!("{},{},{:.4}\n", s.grain, s.update, s.angle));
+    }
+    std::fs::write(a.out.join("slope.csv"), csv)?;
+    let ang = gmlg::silo::angles(&samples);
+    let j = serde_json::json!({
+        "gmlg_version": gmlg::VERSION, "rules_hash": format!("{:016x}", rules.set.rules_hash()),
+        "width": a.width, "grains": a.grains, "interval": a.interval, "seed": a.seed,
+        "params": rules.params, "samples": samples.len(), "wall_seconds": t.elapsed().as_secs_f64(),
+        "angles": ang,
+    });
+    std::fs::write(a.out.join("angle.json"), serde_json::to_string_pretty(&j)?)?;
+    gmlg::render::write_png(&gmlg::render::render(&w, 8), &a.out.join("silo.png"))?;
+    match ang {
+        Some(g) => println!(
+            "silo W={} p_mu={}: angle of repose {:.1} ± {:.1}°, marginal stability {:.1} ± {:.1}° ({} samples) -> {}",
+            a.width,
+            a.params.p_mu,
+            g.angle_of_repose,
+            g.repose_uncertainty,
+            g.angle_of_marginal_stability,
+            g.marginal_uncertainty,
+            g.samples_used,
+            a.out.display()
+        ),
+        None => println!(
+            "silo: too few slope samples ({}) for an angle; pour more grains",
+            samples.len()
+        ),
+    }
+    Ok(())
+}
+
+fn gates(a: GatesArgs) -> Result<()> {
+    let mut c = if a.quick {
+        gmlg::gates::GateConfig::quick()
+    } else {
+        gmlg::gates::GateConfig::standard()
+    };
+    if let Some(s) = a.sizes {
+        c.sizes = s;
+    }
+    if let Some(m) = a.pmu {
+        c.p_mu = m;
+    }
+    if let Some(g) = a.grains {
+        c.grains = g;
+    }
+    if let Some(w) = a.warmup {
+        c.warmup = w;
+    }
+    c.p_k = a.p_k;
+    c.p_g = a.p_g;
+    c.seed = a.seed;
+    let pa = ParamArgs {
+        p_k: a.p_k,
+        p_mu: 0.5,
+        p_g: a.p_g,
+        rules: a.rules.clone(),
+    };
+    for m in &c.p_mu {
+        if !(0.0..=1.0).contains(m) {
+            usage(format!("--pmu {m}: a probability must lie in [0, 1]"));
+        }
+    }
+    if c.sizes.iter().any(|&l| l < 4) {
+        usage("--sizes: every L must be at least 4");
+    }
+    let rules = load_rules(&pa)?;
+    let n = (c.sizes.len() * c.p_mu.len()) as u64;
+    let b = bar(n, a.json, "runs");
+    b.set_prefix("gates");
+    let t = Instant::now();
+    let (runs, gates) =
+        pool(a.threads).install(|| gmlg::gates::run_gates(&rules.set, &c, &|| b.inc(1)))?;
+    b.finish_and_clear();
+    if a.json {
+        println!(
+            "{}",
+            serde_json::json!({"config": c, "runs": runs, "gates": gates, "rules_hash": format!("{:016x}", rules.set.rules_hash()), "seconds": t.elapsed().as_secs_f64()})
+        );
+        return Ok(());
+    }
+    println!(
+        "gmlg gates on {} (rules hash {:016x}), p_k={} p_g={}, {} warm-up + {} grains per run, {:.0} s",
+        a.rules
+            .as_ref()
+            .map_or("built-in rules".to_string(), |p| p.display().to_string()),
+        rules.set.rules_hash(),
+        c.p_k,
+        c.p_g,
+        c.warmup,
+        c.grains,
+        t.elapsed().as_secs_f64()
+    );
+    println!(
+        "{:>4} {:>5} {:>6} {:>7} {:>8} {:>7} {:>8} {:>7} {:>6} {:>6} {:>7}",
+        "L",
+        "p_mu",
+        "shape",
+        "angle",
+        "marginal",
+        "spread",
+        "mass",
+        "max M",
+        "CV(M)",
+        "large",
+        "mean T"
+    );
+    for r in &runs {
+        println!(
+            "{:>4} {:>5} {:>6} {:>7.1} {:>8.1} {:>7.1} {:>8.0} {:>7} {:>6.1} {:>6} {:>7.1}",
+            r.size,
+            r.p_mu,
+            r.shape,
+            r.angle,
+            r.marginal,
+            r.spread,
+            r.mean_mass,
+            r.max_outflow,
+            r.outflow_cv,
+            r.large_events,
+            r.mean_lifetime
+        );
+    }
+    for g in &gates {
+        println!(
+            "{} {}: {}",
+            if g.pass { "PASS" } else { "FAIL" },
+            g.name,
+            g.detail
+        );
+    }
+    Ok(())
+}
+
 fn parse_state(s: &str) -> Result<NodeState, String> {
     let t = s.trim();
     let num = if let Some(b) = t.strip_prefix("0b") {
@@ -389,6 +824,9 @@ fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.cmd {
         Cmd::Gas(a) => gas(a),
+        Cmd::Pile(a) => pile(a),
+        Cmd::Silo(a) => silo(a),
+        Cmd::Gates(a) => gates(a),
         Cmd::Rules(c) => rules_cmd(c),
     }
 }

@@ -103,10 +103,13 @@ fn support_sweep(
                         Ok(q) => {
                             if hb[q] & SOLID != 0 {
                                 1
-                            } else if bulk[q] != 0 {
-                                if node[q] & FLUID != 0 { 3 } else { 2 }
                             } else {
-                                0
+                                let f = (node[q] >> 7) & 1;
+                                match bulk[q] {
+                                    0 => 0,
+                                    1 => 2 + f,
+                                    _ => 4 + f,
+                                }
                             }
                         }
                     }

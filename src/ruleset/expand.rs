@@ -132,10 +132,9 @@ fn matches(p: &Pattern, input: usize, ctx: u8) -> bool {
                 && b.by.is_none_or(|v| v == by)
         }
         Pattern::Support(sp) => {
-            let fluid = input & 1 == 1;
-            let se = (input >> 1) & 3;
-            let s = (input >> 3) & 3;
-            let sw = (input >> 5) & 3;
+            let Some((fluid, se, s, sw)) = support_from_index(input) else {
+                return false;
+            };
             sp.fluid.is_none_or(|f| f == fluid)
                 && sp.se & (1 << se) != 0
                 && sp.s & (1 << s) != 0
@@ -326,7 +325,7 @@ fn describe_input(kind: FamilyKind, input: usize, ctx: u8, ctx_bits: &[u8]) -> S
             )
         }
         FamilyKind::Support => {
-            let cls = |i: usize| CLASS_NAMES[(input >> i) & 3];
+            let cls = |i: usize| CLASS_NAMES[((input >> i) & 7).min(N_CLASSES - 1)];
             format!(
                 "{} SE={} S={} SW={}",
                 if input & 1 == 1 {
@@ -335,8 +334,8 @@ fn describe_input(kind: FamilyKind, input: usize, ctx: u8, ctx_bits: &[u8]) -> S
                     "undisturbed"
                 },
                 cls(1),
-                cls(3),
-                cls(5)
+                cls(4),
+                cls(7)
             )
         }
         _ => {
@@ -367,13 +366,11 @@ pub fn describe_outcome(kind: FamilyKind, code: u32) -> String {
             }
             s
         }
-        FamilyKind::Support => {
-            if code == 1 {
-                "bulk".into()
-            } else {
-                "loose".into()
-            }
-        }
+        FamilyKind::Support => SUPPORT_OUT_NAMES
+            .get(code as usize)
+            .copied()
+            .unwrap_or("?")
+            .into(),
         _ => {
             let (st, fl) = NodeState::decode(code);
             let mut s = st.notation();
@@ -857,9 +854,9 @@ fn prepare_pass(fc: &FamilyCtx, pass: &Pass) -> Result<PassX, RuleError> {
                 }),
                 FamilyKind::Support => Pattern::Support(SupportPattern {
                     fluid: None,
-                    se: 15,
-                    s: 15,
-                    sw: 15,
+                    se: 0x3f,
+                    s: 0x3f,
+                    sw: 0x3f,
                 }),
                 _ => Pattern::Node(NodePattern {
                     care: 0,
@@ -1118,7 +1115,8 @@ pub fn expand_family(f: &RuleFile, enc: &mut Encoder) -> Result<ExpandedFamily, 
         }
         for input in 0..per_ctx {
             let valid = match kind {
-                FamilyKind::Bond | FamilyKind::Support => true,
+                FamilyKind::Bond => true,
+                FamilyKind::Support => support_from_index(input).is_some(),
                 _ => input_valid(kind, NodeState::from_index(input)) && ctx_possible(ctx),
             };
             if !valid {

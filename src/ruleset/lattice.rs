@@ -207,13 +207,27 @@ pub fn ctx_possible(c: u8) -> bool {
     !(c & CTX_SUP_S != 0 && c & CTX_EMPTY_S != 0)
 }
 
-/// Neighbour classes seen by the support criterion.
-pub const CLASS_NAMES: [&str; 4] = ["none", "solid", "bulk", "fbulk"];
+/// Neighbour classes seen by the support criterion: nothing, solid geometry, bulk, bulk that
+/// was fluidized in the last update, perched (bulk resting on the node below and a single
+/// diagonal), perched and fluidized.
+pub const CLASS_NAMES: [&str; 6] = ["none", "solid", "bulk", "fbulk", "perched", "fperched"];
+pub const N_CLASSES: usize = 6;
 
-/// Support table input: bit 0 = own fluidized flag, bits 1..2 class of SE (c2),
-/// bits 3..4 class of S (c3), bits 5..6 class of SW (c4).
+/// Support outcomes: 0 loose, 1 bulk, 2 perched (bulk too, but seen as `perched` from above).
+pub const SUPPORT_OUT_NAMES: [&str; 3] = ["loose", "bulk", "perched"];
+
+/// Support table input: bit 0 = own fluidized flag, bits 1..3 class of SE (c2),
+/// bits 4..6 class of S (c3), bits 7..9 class of SW (c4).
 pub fn support_index(fluid: bool, se: u8, s: u8, sw: u8) -> usize {
-    (fluid as usize) | (se as usize) << 1 | (s as usize) << 3 | (sw as usize) << 5
+    (fluid as usize) | (se as usize) << 1 | (s as usize) << 4 | (sw as usize) << 7
+}
+/// Inverse of `support_index`: (fluid, se, s, sw); `None` for unused indices.
+pub fn support_from_index(i: usize) -> Option<(bool, u8, u8, u8)> {
+    let (se, s, sw) = ((i >> 1) & 7, (i >> 4) & 7, (i >> 7) & 7);
+    if se >= N_CLASSES || s >= N_CLASSES || sw >= N_CLASSES {
+        return None;
+    }
+    Some((i & 1 == 1, se as u8, s as u8, sw as u8))
 }
 
 /// Bond sides: the input side of X is 0 (empty), M (mover heading along the bond) or R
@@ -247,7 +261,7 @@ pub fn bond_out(x: u8, y: u8, fx: bool, fy: bool) -> u32 {
 
 /// Table input size of node families, per context.
 pub const NODE_INPUTS: usize = 64 * 128;
-pub const SUPPORT_INPUTS: usize = 128;
+pub const SUPPORT_INPUTS: usize = 1024;
 
 #[cfg(test)]
 mod tests {

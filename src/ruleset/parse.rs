@@ -179,7 +179,7 @@ pub enum Outcome {
         fy: bool,
     },
     /// Support: the node is bulk (true) or loose.
-    Support(bool),
+    Support(u8),
 }
 
 #[derive(Debug, Clone)]
@@ -255,7 +255,7 @@ pub enum DefaultRule {
     Same,
     Each,
     Branches(Vec<Branch>),
-    Support(bool),
+    Support(u8),
 }
 
 #[derive(Debug, Clone)]
@@ -872,14 +872,17 @@ impl Parser {
                     Some("same") if self.file.family != FamilyKind::Support => DefaultRule::Same,
                     Some("each") if self.file.family.is_node() => DefaultRule::Each,
                     Some("loose") if self.file.family == FamilyKind::Support => {
-                        DefaultRule::Support(false)
+                        DefaultRule::Support(0)
                     }
                     Some("bulk") if self.file.family == FamilyKind::Support => {
-                        DefaultRule::Support(true)
+                        DefaultRule::Support(1)
+                    }
+                    Some("perched") if self.file.family == FamilyKind::Support => {
+                        DefaultRule::Support(2)
                     }
                     Some(o) => {
                         let allowed = if self.file.family == FamilyKind::Support {
-                            "loose, bulk"
+                            "loose, bulk, perched"
                         } else if self.file.family.is_node() {
                             "same, each"
                         } else {
@@ -1216,9 +1219,9 @@ impl Parser {
     fn support_pattern(&self, toks: &[Tok], _when_col: usize) -> Result<SupportPattern, RuleError> {
         let mut p = SupportPattern {
             fluid: None,
-            se: 0xf,
-            s: 0xf,
-            sw: 0xf,
+            se: 0x3f,
+            s: 0x3f,
+            sw: 0x3f,
         };
         for t in toks {
             let s = t.text.as_str();
@@ -1236,13 +1239,16 @@ impl Parser {
                             "solid" => 2,
                             "bulk" => 4,
                             "fbulk" => 8,
-                            "firm" => 2 | 4,
-                            "contact" => 2 | 4 | 8,
-                            "*" => 0xf,
+                            "perched" => 16,
+                            "fperched" => 32,
+                            "strong" => 2 | 4,
+                            "firm" => 2 | 4 | 16,
+                            "contact" => 2 | 4 | 8 | 16 | 32,
+                            "*" => 0x3f,
                             _ => {
                                 return Err(self.e(
                                     t.col + dir.len() + 1,
-                                    format!("unknown class '{c}' (known: none, solid, bulk, fbulk, firm, contact, *)"),
+                                    format!("unknown class '{c}' (known: none, solid, bulk, fbulk, perched, fperched, strong, firm, contact, *)"),
                                 ));
                             }
                         };
@@ -1359,15 +1365,16 @@ impl Parser {
                 if alt.len() != 1 {
                     return Err(self.e(
                         alt.get(1).map_or(alt[0].col, |t| t.col),
-                        "a support outcome is one word: bulk or loose",
+                        "a support outcome is one word: bulk, perched or loose",
                     ));
                 }
                 match alt[0].text.as_str() {
-                    "bulk" => Ok(Outcome::Support(true)),
-                    "loose" => Ok(Outcome::Support(false)),
+                    "bulk" => Ok(Outcome::Support(1)),
+                    "perched" => Ok(Outcome::Support(2)),
+                    "loose" => Ok(Outcome::Support(0)),
                     o => Err(self.e(
                         alt[0].col,
-                        format!("unknown support outcome '{o}' (known: bulk, loose)"),
+                        format!("unknown support outcome '{o}' (known: bulk, perched, loose)"),
                     )),
                 }
             }

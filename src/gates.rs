@@ -1,0 +1,277 @@
+//! The calibration gates of MODEL.md §10, measured on half-piles:
+//! G1 a stationary half-pile for every p_mu in [0.2, 0.8] (no tower, no flat layer);
+//! G2 mean surface angle ≥ 30° rising with p_mu, the marginal-stability spread growing;
+//! G3 at L ≥ 40 a broad outflow distribution with large quasi-periodic events.
+
+use crate::error::GmlgError;
+use crate::pile::{Pile, PileConfig, slope_angle};
+use crate::rules::Rules;
+use crate::ruleset::TableSet;
+use crate::silo::{SlopeSample, angles};
+use rayon::prelude::*;
+
+/// How much to run.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct GateConfig {
+    pub sizes: Vec<usize>,
+    pub p_mu: Vec<f64>,
+    pub p_k: f64,
+    pub p_g: f64,
+    pub warmup: u64,
+    pub grains: u64,
+    pub seed: u64,
+}
+
+impl GateConfig {
+    pub fn quick() -> GateConfig {
+        GateConfig {
+            sizes: vec![24],
+            p_mu: vec![0.2, 0.5, 0.8],
+            p_k: 0.5,
+            p_g: 0.1,
+            warmup: 600,
+            grains: 800,
+            seed: 1,
+        }
+    }
+    pub fn standard() -> GateConfig {
+        GateConfig {
+            sizes: vec![24, 48],
+            p_mu: vec![0.2, 0.35, 0.5, 0.65, 0.8],
+            p_k: 0.5,
+            p_g: 0.1,
+            warmup: 1500,
+            grains: 3000,
+            seed: 1,
+        }
+    }
+}
+
+/// What one (L, p_mu) run showed.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct GateRun {
+    pub size: usize,
+    pub p_mu: f64,
+    /// "pile", "tower" (reached the drop zone) or "flat" (mean angle below 15°).
+    pub shape: String,
+    pub angle: f64,
+    pub marginal: f64,
+    pub spread: f64,
+    pub mean_mass: f64,
+    pub max_outflow: u64,
+    /// Largest droplet as a fraction of the mean pile mass.
+    pub max_outflow_frac: f64,
+    /// Coefficient of variation of the outflow per grain.
+    pub outflow_cv: f64,
+    /// Large events (M ≥ 5% of the mean mass) and the CV of the intervals between them.
+    pub large_events: u64,
+    pub interval_cv: f64,
+    pub grains: u64,
+    pub mean_lifetime: f64,
+    pub seconds: f64,
+}
+
+fn run_one(set: &TableSet, size: usize, p_mu: f64, c: &GateConfig) -> Result<GateRun, GmlgError> {
+    let t = std::time::Instant::now();
+    let rules = Rules::new(
+        set.clone(),
+        crate::Params {
+            p_k: c.p_k,
+            p_mu,
+            p_g: c.p_g,
+        },
+    )?;
+    let mut p = Pile::new(PileConfig {
+        max_updates_per_grain: 20_000,
+        ..PileConfig::new(size, c.seed)
+    })?;
+    let mut samples = Vec::new();
+    let mut out = Vec::new();
+    let mut masses = Vec::new();
+    let mut life = 0u64;
+    let mut shape = "pile".to_string();
+    for g in 0..c.warmup + c.grains {
+        match p.drop_grain(&rules) {
+            Ok(r) => {
+                if g >= c.warmup {
+                    out.push(r.outflow);
+                    masses.push(r.mass as f64);
+                    life += r.lifetime;
+                    if g % 5 == 0
+                        && let Some(a) = slope_angle(&p.profile(), 1, 0.6)
+                    {
+                        samples.push(SlopeSample {
+                            grain: g,
+                            update: p.world.update,
+                            angle: a,
+                        });
+                    }
+                }
+            }
+            Err(_) => {
+                shape = "tower".into();
+                break;
+            }
+        }
+    }
+    let n = out.len().max(1) as f64;
+    let mean_mass = masses.iter().sum::<f64>() / masses.len().max(1) as f64;
+    let mo = out.iter().sum::<u64>() as f64 / n;
+    let var = out.iter().map(|&x| (x as f64 - mo).powi(2)).sum::<f64>() / n;
+    let max_outflow = out.iter().copied().max().unwrap_or(0);
+    let big = (0.05 * mean_mass).max(3.0);
+    let idx: Vec<usize> = out
+        .iter()
+        .enumerate()
+        .filter(|(_, m)| **m as f64 >= big)
+        .map(|(i, _)| i)
+        .collect();
+    let gaps: Vec<f64> = idx.windows(2).map(|w| (w[1] - w[0]) as f64).collect();
+    let interval_cv = if gaps.len() >= 2 {
+        let m = gaps.iter().sum::<f64>() / gaps.len() as f64;
+        (gaps.iter().map(|g| (g - m).powi(2)).sum::<f64>() / gaps.len() as f64).sqrt() / m
+    } else {
+        f64::NAN
+    };
+    let (angle, marginal) = match angles(&samples) {
+        Some(a) => (a.angle_of_repose, a.angle_of_marginal_stability),
+        None => (f64::NAN, f64::NAN),
+    };
+    if shape == "pile" && !(angle >= 15.0) {
+        shape = "flat".into();
+    }
+    Ok(GateRun {
+        size,
+        p_mu,
+        shape,
+        angle,
+        marginal,
+        spread: marginal - angle,
+        mean_mass,
+        max_outflow,
+        max_outflow_frac: max_outflow as f64 / mean_mass.max(1.0),
+        outflow_cv: if mo > 0.0 { var.sqrt() / mo } else { f64::NAN },
+        large_events: idx.len() as u64,
+        interval_cv,
+        grains: out.len() as u64,
+        mean_lifetime: life as f64 / n,
+        seconds: t.elapsed().as_secs_f64(),
+    })
+}
+
+/// Verdict of one gate.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Gate {
+    pub name: String,
+    pub pass: bool,
+    pub detail: String,
+}
+
+/// Run every (size, p_mu) pile in parallel and judge the gates.
+pub fn run_gates(
+    set: &TableSet,
+    c: &GateConfig,
+    progress: &(dyn Fn() + Sync),
+) -> Result<(Vec<GateRun>, Vec<Gate>), GmlgError> {
+    let jobs: Vec<(usize, f64)> = c
+        .sizes
+        .iter()
+        .flat_map(|&l| c.p_mu.iter().map(move |&m| (l, m)))
+        .collect();
+    let runs: Vec<GateRun> = jobs
+        .par_iter()
+        .map(|&(l, m)| {
+            let r = run_one(set, l, m, c);
+            progress();
+            r
+        })
+        .collect::<Result<_, _>>()?;
+    let mut gates = Vec::new();
+    let bad: Vec<String> = runs
+        .iter()
+        .filter(|r| r.shape != "pile")
+        .map(|r| format!("L={} p_mu={}: {}", r.size, r.p_mu, r.shape))
+        .collect();
+    gates.push(Gate {
+        name: "G1 stationary pile for every p_mu".into(),
+        pass: bad.is_empty(),
+        detail: if bad.is_empty() {
+            "no tower, no flat layer".into()
+        } else {
+            bad.join("; ")
+        },
+    });
+    let mut g2 = true;
+    let mut det = Vec::new();
+    for &l in &c.sizes {
+        let rs: Vec<&GateRun> = runs.iter().filter(|r| r.size == l).collect();
+        let angles: Vec<f64> = rs.iter().map(|r| r.angle).collect();
+        let spreads: Vec<f64> = rs.iter().map(|r| r.spread).collect();
+        let above = angles.iter().all(|a| *a >= 30.0);
+        let rising =
+            angles.windows(2).all(|w| w[1] >= w[0] - 1.0) && angles.last() > angles.first();
+        let widening = spreads.last() > spreads.first();
+        g2 &= above && rising && widening;
+        det.push(format!(
+            "L={l}: angles {} (≥30°: {}, rising: {}), spread {} (widening: {})",
+            angles
+                .iter()
+                .map(|a| format!("{a:.1}"))
+                .collect::<Vec<_>>()
+                .join("/"),
+            above,
+            rising,
+            spreads
+                .iter()
+                .map(|a| format!("{a:.1}"))
+                .collect::<Vec<_>>()
+                .join("/"),
+            widening
+        ));
+    }
+    gates.push(Gate {
+        name: "G2 angle ≥ 30°, rising with p_mu, widening spread".into(),
+        pass: g2,
+        detail: det.join("; "),
+    });
+    let big: Vec<&GateRun> = runs.iter().filter(|r| r.size >= 40).collect();
+    let (pass3, d3) = if big.is_empty() {
+        (
+            false,
+            "not run: no size ≥ 40 (use the standard gates, not --quick)".to_string(),
+        )
+    } else {
+        let ok = big.iter().all(|r| {
+            r.max_outflow_frac >= 0.05
+                && r.outflow_cv >= 2.0
+                && r.large_events >= 3
+                && r.interval_cv < 1.0
+        });
+        (
+            ok,
+            big.iter()
+                .map(|r| {
+                    format!(
+                        "L={} p_mu={}: max M {} ({:.0}% of mass), CV(M) {:.1}, {} large events, interval CV {:.2}",
+                        r.size,
+                        r.p_mu,
+                        r.max_outflow,
+                        100.0 * r.max_outflow_frac,
+                        r.outflow_cv,
+                        r.large_events,
+                        r.interval_cv
+                    )
+                })
+                .collect::<Vec<_>>()
+                .join("; "),
+        )
+    };
+    gates.push(Gate {
+        name: "G3 broad outflow with large quasi-periodic events (L ≥ 40)".into(),
+        pass: pass3,
+        detail: d3,
+    });
+    Ok((runs, gates))
+}
+
+pub const G3_CRITERION: &str = "broad: largest droplet ≥ 5% of the mean pile mass and CV of the outflow per grain ≥ 2; large quasi-periodic events: at least 3 droplets ≥ 5% of the mean mass, with intervals whose CV is below 1";

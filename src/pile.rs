@@ -1,0 +1,361 @@
+//! The half-pile box and its quasi-static driver (MODEL.md §7–§8).
+//!
+//! Geometry: column 0 is the closed wall, columns 1..=L the support (floor row 0 solid), column
+//! L+1 the sink past the open rim. Grains are dropped as S movers in column 2, `drop_height`
+//! rows above the local surface; the next one only when activity has ceased.
+
+use crate::error::GmlgError;
+use crate::rules::Rules;
+use crate::ruleset::lattice::*;
+use crate::step::{step, support_now};
+use crate::world::World;
+
+/// Configuration of a half-pile run.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PileConfig {
+    /// L: number of support columns.
+    pub size: usize,
+    pub seed: u64,
+    /// Cap K on updates per grain; a grain that hits it is flagged, never dropped.
+    pub max_updates_per_grain: u64,
+    /// Rows above the local surface at which a grain is injected.
+    pub drop_height: usize,
+}
+
+impl PileConfig {
+    pub fn new(size: usize, seed: u64) -> PileConfig {
+        PileConfig {
+            size,
+            seed,
+            max_updates_per_grain: 100_000,
+            drop_height: 4,
+        }
+    }
+    /// Rows of the box: room for a 60° pile against the wall plus the drop zone.
+    pub fn height(&self) -> usize {
+        (3 * self.size).div_ceil(2) + self.drop_height + 8
+    }
+    pub fn width(&self) -> usize {
+        self.size + 2
+    }
+    /// Check the configuration before any work (sizes, memory).
+    pub fn validate(&self) -> Result<(), GmlgError> {
+        if self.size < 4 {
+            return Err(GmlgError::Size(format!(
+                "--size {}: the half-pile needs at least 4 support columns",
+                self.size
+            )));
+        }
+        let nodes = self.width() as f64 * self.height() as f64;
+        if nodes > 2e8 {
+            return Err(GmlgError::Size(format!(
+                "--size {}: the box would hold {:.2e} nodes and need about {:.1} GiB",
+                self.size,
+                nodes,
+                nodes * 5.0 / (1u64 << 30) as f64
+            )));
+        }
+        if self.max_updates_per_grain == 0 {
+            return Err(GmlgError::Value(
+                "--max-updates-per-grain must be at least 1".into(),
+            ));
+        }
+        if self.drop_height == 0 {
+            return Err(GmlgError::Value(
+                "the drop height must be at least 1 row".into(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// What one grain did (one row of `grains.csv`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct GrainRecord {
+    pub grain: u64,
+    /// Particles on the lattice after the avalanche.
+    pub mass: u64,
+    /// Lifetime T: updates from injection until activity ceased (or the cap).
+    pub lifetime: u64,
+    /// Droplet mass M: particles that left through the rim.
+    pub outflow: u64,
+    /// Potential energy before (pile + grain) minus after minus what the droplets carried out.
+    pub dissipated: i64,
+    pub potential: u64,
+    pub peak_movers: u64,
+    pub capped: bool,
+}
+
+impl GrainRecord {
+    pub const CSV_HEADER: &'static str =
+        "grain,mass,lifetime,outflow,dissipated,potential,peak_movers,capped";
+    pub fn csv(&self) -> String {
+        format!(
+            "{},{},{},{},{},{},{},{}",
+            self.grain,
+            self.mass,
+            self.lifetime,
+            self.outflow,
+            self.dissipated,
+            self.potential,
+            self.peak_movers,
+            self.capped as u8
+        )
+    }
+}
+
+/// Mass, movers and fluidized nodes of the lattice, in one pass.
+pub fn activity(w: &World) -> (u64, u64, u64) {
+    let (mut mass, mut movers, mut fluid) = (0u64, 0u64, 0u64);
+    for (n, h) in w.node.iter().zip(&w.hb) {
+        mass += ((n & 0x7f).count_ones() + (h & 0x3f).count_ones()) as u64;
+        movers += (n & MOVERS).count_ones() as u64;
+        fluid += (n >> 7) as u64;
+    }
+    (mass, movers, fluid)
+}
+
+pub fn potential(w: &World) -> u64 {
+    let mut u = 0;
+    for i in 0..w.width {
+        for j in 0..w.height {
+            let k = w.idx(i, j);
+            u += ((w.node[k] & 0x7f).count_ones() + (w.hb[k] & 0x3f).count_ones()) as u64
+                * w.level(i, j);
+        }
+    }
+    u
+}
+
+/// The half-pile experiment.
+#[derive(Clone, Debug)]
+pub struct Pile {
+    pub cfg: PileConfig,
+    pub world: World,
+    /// Grains injected so far.
+    pub grains: u64,
+    /// Grains whose avalanche hit the cap.
+    pub capped: u64,
+}
+
+/// Column the grains are dropped into (the second from the closed wall).
+pub const DROP_COLUMN: usize = 2;
+
+impl Pile {
+    pub fn new(cfg: PileConfig) -> Result<Pile, GmlgError> {
+        cfg.validate()?;
+        let (wd, ht) = (cfg.width(), cfg.height());
+        let mut w = World::new(wd, ht, false)?;
+        for j in 0..ht {
+            w.set_solid(0, j);
+            w.set_sink(wd - 1, j);
+        }
+        for i in 1..wd - 1 {
+            w.set_solid(i, 0);
+        }
+        Ok(Pile {
+            cfg,
+            world: w,
+            grains: 0,
+            capped: 0,
+        })
+    }
+
+    /// Highest row in column i holding a particle (0 = the floor).
+    pub fn surface_row(&self, i: usize) -> usize {
+        let w = &self.world;
+        (1..w.height)
+            .rev()
+            .find(|&j| w.state(i, j).mass() > 0)
+            .unwrap_or(0)
+    }
+
+    /// Whether activity has ceased: no movers, no fluidized node, every rest particle bulk.
+    pub fn quiescent(&self, rules: &Rules) -> bool {
+        let (_, movers, fluid) = activity(&self.world);
+        movers == 0 && fluid == 0 && support_now(&self.world, rules, self.cfg.seed).1 == 0
+    }
+
+    /// Drop one grain and run until activity ceases or the cap is hit.
+    pub fn drop_grain(&mut self, rules: &Rules) -> Result<GrainRecord, GmlgError> {
+        let top = self.surface_row(DROP_COLUMN);
+        let j = top + self.cfg.drop_height;
+        if j + 3 >= self.world.height {
+            return Err(GmlgError::Value(format!(
+                "the pile reached the drop zone after {} grains (surface row {top} of {} in column {DROP_COLUMN}): these parameters build a tower, not a pile",
+                self.grains, self.world.height
+            )));
+        }
+        let (mass0, _, _) = activity(&self.world);
+        let u0 = potential(&self.world);
+        let out0 = (self.world.outflow, self.world.outflow_potential);
+        let level = self.world.level(DROP_COLUMN, j);
+        self.world
+            .set_state(DROP_COLUMN, j, NodeState::new(1 << 3, 0));
+        self.grains += 1;
+        let mut lifetime = 0;
+        let mut peak = 1;
+        let mut capped = false;
+        loop {
+            step(&mut self.world, rules, self.cfg.seed);
+            lifetime += 1;
+            let (_, movers, fluid) = activity(&self.world);
+            peak = peak.max(movers);
+            if movers == 0 && fluid == 0 && support_now(&self.world, rules, self.cfg.seed).1 == 0 {
+                break;
+            }
+            if lifetime >= self.cfg.max_updates_per_grain {
+                capped = true;
+                self.capped += 1;
+                break;
+            }
+        }
+        let (mass, _, _) = activity(&self.world);
+        let u1 = potential(&self.world);
+        let outflow = self.world.outflow - out0.0;
+        let u_out = self.world.outflow_potential - out0.1;
+        debug_assert_eq!(mass + outflow, mass0 + 1);
+        Ok(GrainRecord {
+            grain: self.grains - 1,
+            mass,
+            lifetime,
+            outflow,
+            dissipated: (u0 + level) as i64 - u1 as i64 - u_out as i64,
+            potential: u1,
+            peak_movers: peak,
+            capped,
+        })
+    }
+
+    /// Surface profile: for each support column, the physical height of its highest rest
+    /// particle (y = j + (i mod 2)/2, with the floor's top at 0.5).
+    pub fn profile(&self) -> Vec<f64> {
+        surface_profile(&self.world, 1, self.cfg.size)
+    }
+}
+
+/// Highest rest particle per column in `first..=last`, as physical height above the floor.
+pub fn surface_profile(w: &World, first: usize, last: usize) -> Vec<f64> {
+    (first..=last)
+        .map(|i| {
+            let top = (1..w.height).rev().find(|&j| w.state(i, j).rest() > 0);
+            match top {
+                Some(j) => j as f64 + (i & 1) as f64 / 2.0,
+                None => 0.0,
+            }
+        })
+        .collect()
+}
+
+/// Least-squares slope angle (degrees, positive when the surface falls away from the wall on
+/// the left) of a profile over columns whose height is above `min_height`.
+pub fn slope_angle(profile: &[f64], first_col: usize, min_height: f64) -> Option<f64> {
+    let pts: Vec<(f64, f64)> = profile
+        .iter()
+        .enumerate()
+        .filter(|(_, h)| **h > min_height)
+        .map(|(k, h)| ((first_col + k) as f64 * 3f64.sqrt() / 2.0, *h))
+        .collect();
+    if pts.len() < 3 {
+        return None;
+    }
+    let n = pts.len() as f64;
+    let mx = pts.iter().map(|p| p.0).sum::<f64>() / n;
+    let my = pts.iter().map(|p| p.1).sum::<f64>() / n;
+    let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    if sxx == 0.0 {
+        return None;
+    }
+    Some((-sxy / sxx).atan().to_degrees())
+}
+
+/// A checkpoint of a pile run: enough to continue exactly (random streams are derived from
+/// seed and update counter, so the state and counters are all there is).
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct Checkpoint {
+    pub magic: String,
+    pub version: String,
+    pub rules_hash: String,
+    pub cfg: PileConfig,
+    pub params: crate::Params,
+    pub grains: u64,
+    pub capped: u64,
+    pub update: u64,
+    pub outflow: u64,
+    pub outflow_potential: u64,
+    /// Grains of the warm-up still to run (None once measuring), and warm-up state.
+    pub driver: serde_json::Value,
+    /// Bytes of grains.csv covered by this checkpoint.
+    pub csv_bytes: u64,
+    pub node_hex: String,
+    pub hb_hex: String,
+}
+
+fn hex(b: &[u8]) -> String {
+    let mut s = String::with_capacity(b.len() * 2);
+    for x in b {
+        s.push_str(&format!("{x:02x}"));
+    }
+    s
+}
+
+fn unhex(s: &str) -> Option<Vec<u8>> {
+    if s.len() % 2 != 0 {
+        return None;
+    }
+    (0..s.len())
+        .step_by(2)
+        .map(|i| u8::from_str_radix(s.get(i..i + 2)?, 16).ok())
+        .collect()
+}
+
+impl Pile {
+    pub fn checkpoint(
+        &self,
+        rules: &Rules,
+        driver: serde_json::Value,
+        csv_bytes: u64,
+    ) -> Checkpoint {
+        Checkpoint {
+            magic: "gmlg-pile-checkpoint".into(),
+            version: crate::VERSION.into(),
+            rules_hash: format!("{:016x}", rules.set.rules_hash()),
+            cfg: self.cfg.clone(),
+            params: rules.params,
+            grains: self.grains,
+            capped: self.capped,
+            update: self.world.update,
+            outflow: self.world.outflow,
+            outflow_potential: self.world.outflow_potential,
+            driver,
+            csv_bytes,
+            node_hex: hex(&self.world.node),
+            hb_hex: hex(&self.world.hb),
+        }
+    }
+
+    pub fn restore(c: &Checkpoint) -> Result<Pile, GmlgError> {
+        if c.magic != "gmlg-pile-checkpoint" {
+            return Err(GmlgError::Value("not a gmlg pile checkpoint".into()));
+        }
+        let mut p = Pile::new(c.cfg.clone())?;
+        let node = unhex(&c.node_hex)
+            .ok_or_else(|| GmlgError::Value("checkpoint state is corrupt".into()))?;
+        let hb = unhex(&c.hb_hex)
+            .ok_or_else(|| GmlgError::Value("checkpoint state is corrupt".into()))?;
+        if node.len() != p.world.node.len() || hb.len() != p.world.hb.len() {
+            return Err(GmlgError::Value(
+                "checkpoint state has the wrong size".into(),
+            ));
+        }
+        p.world.node = node;
+        p.world.hb = hb;
+        p.world.update = c.update;
+        p.world.outflow = c.outflow;
+        p.world.outflow_potential = c.outflow_potential;
+        p.grains = c.grains;
+        p.capped = c.capped;
+        Ok(p)
+    }
+}

@@ -1,0 +1,178 @@
+//! Steady filling of a closed silo (the method of the paper's Fig. 4): grains poured at one
+//! point next to the left wall at a steady rate; the surface slope is fitted over time.
+
+use crate::error::GmlgError;
+use crate::pile::{slope_angle, surface_profile};
+use crate::rules::Rules;
+use crate::ruleset::lattice::NodeState;
+use crate::step::step;
+use crate::world::World;
+
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct SiloConfig {
+    /// Interior columns between the two walls.
+    pub width: usize,
+    pub grains: u64,
+    pub seed: u64,
+    /// Updates between two poured grains.
+    pub interval: u64,
+    /// Grains between two slope measurements.
+    pub sample_every: u64,
+    /// Rows above the local surface at which grains are poured.
+    pub drop_height: usize,
+}
+
+impl SiloConfig {
+    pub fn new(width: usize, grains: u64, seed: u64) -> SiloConfig {
+        SiloConfig {
+            width,
+            grains,
+            seed,
+            interval: 10,
+            sample_every: 10,
+            drop_height: 4,
+        }
+    }
+    pub fn height(&self) -> usize {
+        (3 * self.width).div_ceil(2) + self.drop_height + 10
+    }
+    pub fn validate(&self) -> Result<(), GmlgError> {
+        if self.width < 8 {
+            return Err(GmlgError::Size(format!(
+                "--width {}: the silo needs at least 8 columns",
+                self.width
+            )));
+        }
+        let nodes = (self.width + 2) as f64 * self.height() as f64;
+        if nodes > 2e8 {
+            return Err(GmlgError::Size(format!(
+                "--width {}: the silo would hold {:.2e} nodes and need about {:.1} GiB",
+                self.width,
+                nodes,
+                nodes * 5.0 / (1u64 << 30) as f64
+            )));
+        }
+        if self.interval == 0 || self.sample_every == 0 {
+            return Err(GmlgError::Value(
+                "interval and sampling must be at least 1".into(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// One slope measurement.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct SlopeSample {
+    pub grain: u64,
+    pub update: u64,
+    pub angle: f64,
+}
+
+/// Angles from a slope time series.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Angles {
+    pub angle_of_repose: f64,
+    pub repose_uncertainty: f64,
+    pub angle_of_marginal_stability: f64,
+    pub marginal_uncertainty: f64,
+    pub samples_used: usize,
+    pub method: String,
+}
+
+pub const ANGLE_METHOD: &str = "slope: least-squares line through the highest rest particle of each column more than 1 row above the floor, excluding the two columns next to each wall, in degrees; the first 30% of the samples are discarded as filling transient; angle of repose = mean slope; angle of marginal stability = mean of the pre-avalanche slopes (samples that are the maximum of their ±3-sample neighbourhood); uncertainties = standard error from 10 blocks (repose) and the standard error of the pre-avalanche slopes (marginal)";
+
+/// Derive the two angles from a slope series.
+pub fn angles(samples: &[SlopeSample]) -> Option<Angles> {
+    let skip = samples.len() * 3 / 10;
+    let a: Vec<f64> = samples[skip..].iter().map(|s| s.angle).collect();
+    if a.len() < 10 {
+        return None;
+    }
+    let mean = a.iter().sum::<f64>() / a.len() as f64;
+    let blocks = 10;
+    let bl = a.len() / blocks;
+    let bm: Vec<f64> = (0..blocks)
+        .map(|b| a[b * bl..(b + 1) * bl].iter().sum::<f64>() / bl as f64)
+        .collect();
+    let bmean = bm.iter().sum::<f64>() / blocks as f64;
+    let se = (bm.iter().map(|x| (x - bmean).powi(2)).sum::<f64>() / (blocks * (blocks - 1)) as f64)
+        .sqrt();
+    let peaks: Vec<f64> = (0..a.len())
+        .filter(|&i| {
+            let lo = i.saturating_sub(3);
+            let hi = (i + 3).min(a.len() - 1);
+            (lo..=hi).all(|k| a[k] <= a[i]) && (lo..=hi).any(|k| a[k] < a[i])
+        })
+        .map(|i| a[i])
+        .collect();
+    let (pm, pse) = if peaks.len() >= 2 {
+        let m = peaks.iter().sum::<f64>() / peaks.len() as f64;
+        let v = peaks.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (peaks.len() - 1) as f64;
+        (m, (v / peaks.len() as f64).sqrt())
+    } else {
+        (mean, se)
+    };
+    Some(Angles {
+        angle_of_repose: mean,
+        repose_uncertainty: se,
+        angle_of_marginal_stability: pm,
+        marginal_uncertainty: pse,
+        samples_used: a.len(),
+        method: ANGLE_METHOD.into(),
+    })
+}
+
+/// The silo: a closed box, walls in columns 0 and width+1, floor row 0.
+pub fn silo_world(cfg: &SiloConfig) -> Result<World, GmlgError> {
+    cfg.validate()?;
+    let (wd, ht) = (cfg.width + 2, cfg.height());
+    let mut w = World::new(wd, ht, false)?;
+    for j in 0..ht {
+        w.set_solid(0, j);
+        w.set_solid(wd - 1, j);
+    }
+    for i in 0..wd {
+        w.set_solid(i, 0);
+    }
+    Ok(w)
+}
+
+/// Fill the silo and measure the slope; `progress(grains)` is called after each grain.
+pub fn run_silo(
+    cfg: &SiloConfig,
+    rules: &Rules,
+    progress: &dyn Fn(u64),
+) -> Result<(World, Vec<SlopeSample>), GmlgError> {
+    let mut w = silo_world(cfg)?;
+    let col = 2;
+    let mut samples = Vec::new();
+    for g in 0..cfg.grains {
+        let top = (1..w.height)
+            .rev()
+            .find(|&j| w.state(col, j).mass() > 0)
+            .unwrap_or(0);
+        let j = top + cfg.drop_height;
+        if j + 3 >= w.height {
+            break; // the silo is full
+        }
+        if w.state(col, j).mass() == 0 {
+            w.set_state(col, j, NodeState::new(1 << 3, 0));
+        }
+        for _ in 0..cfg.interval {
+            step(&mut w, rules, cfg.seed);
+        }
+        if (g + 1) % cfg.sample_every == 0 {
+            let prof = surface_profile(&w, 3, cfg.width - 2);
+            if let Some(a) = slope_angle(&prof, 3, 1.0) {
+                samples.push(SlopeSample {
+                    grain: g + 1,
+                    update: w.update,
+                    angle: a,
+                });
+            }
+        }
+        progress(g + 1);
+    }
+    Ok((w, samples))
+}
