@@ -29,8 +29,8 @@ impl GateConfig {
             p_mu: vec![0.2, 0.5, 0.8],
             p_k: 0.5,
             p_g: 0.1,
-            warmup: 600,
-            grains: 800,
+            warmup: 6000,
+            grains: 1500,
             seed: 1,
         }
     }
@@ -40,8 +40,8 @@ impl GateConfig {
             p_mu: vec![0.2, 0.35, 0.5, 0.65, 0.8],
             p_k: 0.5,
             p_g: 0.1,
-            warmup: 1500,
-            grains: 3000,
+            warmup: 20000,
+            grains: 4000,
             seed: 1,
         }
     }
@@ -67,6 +67,9 @@ pub struct GateRun {
     pub large_events: u64,
     pub interval_cv: f64,
     pub grains: u64,
+    /// Warm-up grains run, and whether the stationarity criterion was met.
+    pub warmup_grains: u64,
+    pub stationary: bool,
     pub mean_lifetime: f64,
     pub seconds: f64,
 }
@@ -90,22 +93,46 @@ fn run_one(set: &TableSet, size: usize, p_mu: f64, c: &GateConfig) -> Result<Gat
     let mut masses = Vec::new();
     let mut life = 0u64;
     let mut shape = "pile".to_string();
-    for g in 0..c.warmup + c.grains {
+    // Warm-up: the `--warmup auto` criterion of `gmlg pile`, at most `c.warmup` grains.
+    let window = crate::driver::auto_window(size);
+    let (mut wsum, mut wout, mut wn, mut prev) = (0.0, 0u64, 0u64, None::<f64>);
+    let mut warm = 0u64;
+    let mut stationary = false;
+    while warm < c.warmup && !stationary {
         match p.drop_grain(&rules) {
             Ok(r) => {
-                if g >= c.warmup {
-                    out.push(r.outflow);
-                    masses.push(r.mass as f64);
-                    life += r.lifetime;
-                    if g % 5 == 0
-                        && let Some(a) = slope_angle(&p.profile(), 1, 0.6)
-                    {
-                        samples.push(SlopeSample {
-                            grain: g,
-                            update: p.world.update,
-                            angle: a,
-                        });
-                    }
+                warm += 1;
+                wsum += r.mass as f64;
+                wout += r.outflow;
+                wn += 1;
+                if wn == window {
+                    let mean = wsum / wn as f64;
+                    stationary = wout as f64 >= 0.8 * wn as f64
+                        && prev.is_some_and(|q: f64| (mean - q).abs() <= 0.02 * mean.max(1.0));
+                    prev = Some(mean);
+                    (wsum, wout, wn) = (0.0, 0, 0);
+                }
+            }
+            Err(_) => {
+                shape = "tower".into();
+                break;
+            }
+        }
+    }
+    for g in warm..if shape == "pile" { warm + c.grains } else { 0 } {
+        match p.drop_grain(&rules) {
+            Ok(r) => {
+                out.push(r.outflow);
+                masses.push(r.mass as f64);
+                life += r.lifetime;
+                if g % 5 == 0
+                    && let Some(a) = slope_angle(&p.profile(), 1, 0.6)
+                {
+                    samples.push(SlopeSample {
+                        grain: g,
+                        update: p.world.update,
+                        angle: a,
+                    });
                 }
             }
             Err(_) => {
@@ -154,6 +181,8 @@ fn run_one(set: &TableSet, size: usize, p_mu: f64, c: &GateConfig) -> Result<Gat
         large_events: idx.len() as u64,
         interval_cv,
         grains: out.len() as u64,
+        warmup_grains: warm,
+        stationary,
         mean_lifetime: life as f64 / n,
         seconds: t.elapsed().as_secs_f64(),
     })
@@ -189,8 +218,15 @@ pub fn run_gates(
     let mut gates = Vec::new();
     let bad: Vec<String> = runs
         .iter()
-        .filter(|r| r.shape != "pile")
-        .map(|r| format!("L={} p_mu={}: {}", r.size, r.p_mu, r.shape))
+        .filter(|r| r.shape != "pile" || !r.stationary)
+        .map(|r| {
+            let what = if r.shape == "pile" {
+                "not stationary within the warm-up"
+            } else {
+                r.shape.as_str()
+            };
+            format!("L={} p_mu={}: {what}", r.size, r.p_mu)
+        })
         .collect();
     gates.push(Gate {
         name: "G1 stationary pile for every p_mu".into(),

@@ -196,7 +196,7 @@ spread (mean pre-avalanche slope minus mean slope) larger at the highest p_mu th
 droplet ≥ 5% of the mean pile mass, CV of the outflow per grain ≥ 2, at least 3 such large droplets with intervals of CV < 1."
 )]
 struct GatesArgs {
-    /// A small run (L = 24, p_mu 0.2/0.5/0.8, 600 + 800 grains): a minute or so; G3 is not judged.
+    /// A small run (L = 24, p_mu 0.2/0.5/0.8, warm-up to stationarity then 1500 grains): seconds; G3 is not judged.
     #[arg(long)]
     quick: bool,
     /// Sizes L (comma-separated); default 24,48 (quick: 24).
@@ -208,7 +208,8 @@ struct GatesArgs {
     /// Grains measured per run (after the warm-up).
     #[arg(long)]
     grains: Option<u64>,
-    /// Warm-up grains per run.
+    /// Most warm-up grains per run (the warm-up ends as soon as the pile is stationary by the
+    /// `gmlg pile --warmup auto` criterion; a run that never is fails G1).
     #[arg(long)]
     warmup: Option<u64>,
     #[arg(long = "pk", default_value_t = 0.5)]
@@ -652,7 +653,7 @@ fn gates(a: GatesArgs) -> Result<()> {
         return Ok(());
     }
     println!(
-        "gmlg gates on {} (rules hash {:016x}), p_k={} p_g={}, {} warm-up + {} grains per run, {:.0} s",
+        "gmlg gates on {} (rules hash {:016x}), p_k={} p_g={}, at most {} warm-up + {} grains per run, {:.0} s",
         a.rules
             .as_ref()
             .map_or("built-in rules".to_string(), |p| p.display().to_string()),
@@ -664,10 +665,11 @@ fn gates(a: GatesArgs) -> Result<()> {
         t.elapsed().as_secs_f64()
     );
     println!(
-        "{:>4} {:>5} {:>6} {:>7} {:>8} {:>7} {:>8} {:>7} {:>6} {:>6} {:>7}",
+        "{:>4} {:>5} {:>6} {:>7} {:>7} {:>8} {:>7} {:>8} {:>7} {:>6} {:>6} {:>7}",
         "L",
         "p_mu",
         "shape",
+        "warmup",
         "angle",
         "marginal",
         "spread",
@@ -679,10 +681,12 @@ fn gates(a: GatesArgs) -> Result<()> {
     );
     for r in &runs {
         println!(
-            "{:>4} {:>5} {:>6} {:>7.1} {:>8.1} {:>7.1} {:>8.0} {:>7} {:>6.1} {:>6} {:>7.1}",
+            "{:>4} {:>5} {:>6} {:>6}{} {:>7.1} {:>8.1} {:>7.1} {:>8.0} {:>7} {:>6.1} {:>6} {:>7.1}",
             r.size,
             r.p_mu,
             r.shape,
+            r.warmup_grains,
+            if r.stationary { " " } else { "!" },
             r.angle,
             r.marginal,
             r.spread,

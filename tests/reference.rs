@@ -10,7 +10,18 @@ use std::collections::BTreeMap;
 
 /// Entries where the rule files deliberately differ from the principles: (family, input
 /// notation, reason). The test skips them and prints them, so every deviation is named.
-const DEVIATIONS: &[(&str, &str, &str)] = &[];
+const DEVIATIONS: &[(&str, &str, &str)] = &[
+    (
+        "bond",
+        "M R bulk(Y)",
+        "MODEL.md §5.4 sets the rest particle off with 1-p_mu; rules/bond.rules (case set_off) uses (1-p_mu)*p_g: at the literal rate friction survivors empty the pile from below and low p_mu gives a flat layer (docs/CALIBRATION.md, round 2)",
+    ),
+    (
+        "bond",
+        "R M bulk(X)",
+        "the X↔Y image of the set_off deviation above",
+    ),
+];
 
 type Dist = BTreeMap<u32, f64>;
 
@@ -404,10 +415,17 @@ fn bond_table_matches_model() {
                 _ => unreachable!(),
             }
             want.retain(|_, p| *p > 1e-15);
-            let input = format!(
-                "{} {} {bx} {by}",
+            let mut input = format!(
+                "{} {}",
                 BOND_IN_NAMES[xs as usize], BOND_IN_NAMES[ys as usize]
             );
+            if xs == SIDE_M && ys == SIDE_R && by {
+                input.push_str(" bulk(Y)");
+            } else if xs == SIDE_R && ys == SIDE_M && bx {
+                input.push_str(" bulk(X)");
+            } else {
+                input.push_str(&format!(" {bx} {by}"));
+            }
             if let Some(e) = compare("bond", input, table_dist(set, &set.bond, i, x), want) {
                 panic!("{e}");
             }
@@ -415,26 +433,41 @@ fn bond_table_matches_model() {
     }
 }
 
+/// The support criteria as `rules/support.rules` states them (a calibrated choice, see
+/// docs/CALIBRATION.md): pocket (both lower diagonals firm) → bulk; undisturbed, resting on a
+/// strong node below and exactly one firm diagonal → perched; else loose.
 #[test]
 fn support_table_matches_model() {
     let set = gmlg::builtin::tables();
+    let mut checked = 0;
     for i in 0..SUPPORT_INPUTS {
-        let fluid = i & 1 == 1;
-        let cls = |k: usize| (i >> k) & 3;
-        let firm = |c: usize| c == 1 || c == 2; // solid or (undisturbed) bulk
-        let (se, s, sw) = (firm(cls(1)), firm(cls(3)), firm(cls(5)));
-        let bulk = if fluid {
-            se && sw
+        let Some((fluid, se, s, sw)) = support_from_index(i) else {
+            assert_eq!(set.support.entries[i], INVALID);
+            continue;
+        };
+        let name = |c: u8| CLASS_NAMES[c as usize];
+        let firm = |c: u8| matches!(name(c), "solid" | "bulk" | "perched");
+        let strong = |c: u8| matches!(name(c), "solid" | "bulk");
+        let want = if firm(se) && firm(sw) {
+            1
+        } else if !fluid && strong(s) && (firm(se) != firm(sw)) {
+            2
         } else {
-            (se as u8 + s as u8 + sw as u8) >= 2
+            0
         };
         let d = table_dist(set, &set.support, i, POINTS[0]).expect("entry");
+        assert_eq!(d.len(), 1, "support input {i:#b} is probabilistic");
         assert_eq!(
-            d.get(&1).copied().unwrap_or(0.0) > 0.5,
-            bulk,
-            "support input {i:#b}"
+            *d.keys().next().unwrap(),
+            want,
+            "support fluid={fluid} SE={} S={} SW={}",
+            name(se),
+            name(s),
+            name(sw)
         );
+        checked += 1;
     }
+    assert_eq!(checked, 2 * 6 * 6 * 6);
 }
 
 #[test]
@@ -471,4 +504,17 @@ fn paper_figure_cases_are_in_the_tables() {
     // Fig. 1(c): both blocked, pass-through with p_k.
     let d = table_dist(set, &set.collision, idx("N S rNE rNW"), x).unwrap();
     assert!((d[&st(0b1001, 0b100010).encode(false)] - 0.4).abs() < 1e-12);
+}
+
+#[test]
+fn the_named_bond_deviation_is_what_the_rules_say() {
+    let set = gmlg::builtin::tables();
+    for x in POINTS {
+        let s = (1.0 - x[1]) * x[2];
+        let d = table_dist(set, &set.bond, bond_index(SIDE_M, SIDE_R, false, true), x).unwrap();
+        assert!((d[&bond_out(SIDE_R, SIDE_R, false, false)] - (1.0 - s)).abs() < 1e-12);
+        assert!((d[&bond_out(SIDE_R, SIDE_A, false, true)] - s).abs() < 1e-12);
+        let d = table_dist(set, &set.bond, bond_index(SIDE_R, SIDE_M, true, false), x).unwrap();
+        assert!((d[&bond_out(SIDE_A, SIDE_R, true, false)] - s).abs() < 1e-12);
+    }
 }
