@@ -3,6 +3,7 @@
 //! 128-state transition tables; [`step`] updates a [`World`] by table lookups with random
 //! selectors, in parallel and bit-identically for a seed whatever the number of threads.
 
+pub mod audit;
 pub mod builtin;
 pub mod driver;
 pub mod error;

@@ -2,10 +2,11 @@
 
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand};
-use gmlg::ruleset::lattice::NodeState;
 use gmlg::{Params, Rules, World};
 use std::path::PathBuf;
 use std::time::Instant;
+
+mod rules_cli;
 
 #[derive(Parser)]
 #[command(
@@ -36,23 +37,23 @@ enum Cmd {
     Gates(GatesArgs),
     /// Check, show and inspect rule sets.
     #[command(subcommand)]
-    Rules(RulesCmd),
+    Rules(rules_cli::RulesCmd),
 }
 
 #[derive(Args, Clone)]
-struct ParamArgs {
+pub(crate) struct ParamArgs {
     /// Restitution p_k: probability that a collision is elastic.
     #[arg(long = "pk", default_value_t = 0.5)]
-    p_k: f64,
+    pub(crate) p_k: f64,
     /// Friction p_mu: probability that a mover arriving at a bulk node stops.
     #[arg(long = "pmu", default_value_t = 0.5)]
-    p_mu: f64,
+    pub(crate) p_mu: f64,
     /// Gravity p_g: probability of a gravity move per update.
     #[arg(long = "pg", default_value_t = 0.1)]
-    p_g: f64,
+    pub(crate) p_g: f64,
     /// Use the rule set in DIR (expanded and validated at run time) instead of the built-in tables.
     #[arg(long)]
-    rules: Option<PathBuf>,
+    pub(crate) rules: Option<PathBuf>,
 }
 
 impl ParamArgs {
@@ -229,32 +230,8 @@ struct GatesArgs {
     json: bool,
 }
 
-#[derive(Subcommand)]
-enum RulesCmd {
-    /// Parse, expand and validate a rule set with the same code build.rs uses.
-    Check {
-        /// Rule directory (default: rules/ of this source tree's built-in set).
-        #[arg(long)]
-        rules: Option<PathBuf>,
-    },
-    /// Show every outcome of one node state in a family.
-    Show {
-        /// Node state: a number (decimal, 0b…, 0x…) = hb·128 + node byte, or a notation such
-        /// as "N S rNE" (movers N NE SE S SW NW, centre o, half-bond rest rN…rNW).
-        state: String,
-        /// Family: collision, friction or gravity.
-        #[arg(long, default_value = "collision")]
-        family: String,
-        /// Context value (bits: 1 supported(SE), 2 supported(S), 4 supported(SW), 8 empty(S)).
-        #[arg(long, default_value_t = 0)]
-        ctx: u8,
-        #[command(flatten)]
-        params: ParamArgs,
-    },
-}
-
 /// A one-line usage error with exit code 2.
-fn usage(msg: impl std::fmt::Display) -> ! {
+pub(crate) fn usage(msg: impl std::fmt::Display) -> ! {
     eprintln!("error: {msg}");
     std::process::exit(2);
 }
@@ -267,7 +244,7 @@ fn pool(threads: Option<usize>) -> rayon::ThreadPool {
         .expect("thread pool")
 }
 
-fn load_rules(p: &ParamArgs) -> Result<Rules> {
+pub(crate) fn load_rules(p: &ParamArgs) -> Result<Rules> {
     if let Err(m) = p.check() {
         usage(m);
     }
@@ -708,122 +685,6 @@ fn gates(a: GatesArgs) -> Result<()> {
     Ok(())
 }
 
-fn parse_state(s: &str) -> Result<NodeState, String> {
-    let t = s.trim();
-    let num = if let Some(b) = t.strip_prefix("0b") {
-        u32::from_str_radix(b, 2).ok()
-    } else if let Some(x) = t.strip_prefix("0x") {
-        u32::from_str_radix(x, 16).ok()
-    } else {
-        t.parse::<u32>().ok()
-    };
-    if let Some(n) = num {
-        if n >= 8192 {
-            return Err(format!(
-                "state {n} is out of range (0..8191 = hb·128 + node byte)"
-            ));
-        }
-        return Ok(NodeState::from_index(n as usize));
-    }
-    let mut st = NodeState::new(0, 0);
-    for tok in t.split_whitespace() {
-        if tok == "-" {
-            continue;
-        }
-        if tok == "o" {
-            st.node |= 1 << 6;
-        } else if let Some(d) = tok
-            .strip_prefix('r')
-            .and_then(gmlg::ruleset::lattice::dir_from_name)
-        {
-            st.hb |= 1 << d;
-        } else if let Some(d) = gmlg::ruleset::lattice::dir_from_name(tok) {
-            st.node |= 1 << d;
-        } else {
-            return Err(format!(
-                "unknown token '{tok}' in state (movers N NE SE S SW NW, centre o, rest rN…rNW)"
-            ));
-        }
-    }
-    Ok(st)
-}
-
-fn rules_cmd(c: RulesCmd) -> Result<()> {
-    match c {
-        RulesCmd::Check { rules } => {
-            let dir = rules
-                .unwrap_or_else(|| PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/rules")));
-            match gmlg::ruleset::compile_dir(&dir) {
-                Ok(c) => {
-                    println!(
-                        "{}: valid rule set (rules hash {:016x})",
-                        dir.display(),
-                        c.tables.rules_hash()
-                    );
-                    for (f, x) in c.files.iter().zip(&c.expanded) {
-                        let valid = x.dists.iter().filter(|d| d.is_some()).count();
-                        println!(
-                            "  {:<10} {:>3} cases, {:>6} inputs expanded ({} contexts), {:>6} by the default, invariants: {:?}",
-                            f.family.name(),
-                            x.cases,
-                            valid,
-                            x.table.n_ctx,
-                            x.by_default,
-                            f.invariants
-                        );
-                    }
-                    Ok(())
-                }
-                Err(errs) => {
-                    for e in &errs {
-                        eprintln!("{}", e.with_caret());
-                    }
-                    std::process::exit(1);
-                }
-            }
-        }
-        RulesCmd::Show {
-            state,
-            family,
-            ctx,
-            params,
-        } => {
-            let st = parse_state(&state).unwrap_or_else(|m| usage(m));
-            let rules = load_rules(&params)?;
-            let (t, kind) = match family.as_str() {
-                "collision" => (&rules.set.collision, gmlg::ruleset::FamilyKind::Collision),
-                "friction" => (&rules.set.friction, gmlg::ruleset::FamilyKind::Friction),
-                "gravity" => (&rules.set.gravity, gmlg::ruleset::FamilyKind::Gravity),
-                o => usage(format!("--family {o}: one of collision, friction, gravity")),
-            };
-            let idx = t.ctx_index(ctx) * gmlg::ruleset::lattice::NODE_INPUTS + st.index();
-            println!(
-                "{} input '{}' (index {})",
-                kind.name(),
-                st.notation(),
-                st.index()
-            );
-            let e = t.entries[idx];
-            if e == gmlg::ruleset::tables::INVALID {
-                println!("  not a valid input (exclusion rule)");
-                return Ok(());
-            }
-            for (id, outs) in t.branches(e) {
-                let p = &rules.set.exprs[id as usize];
-                for o in outs {
-                    println!(
-                        "  {:<28} p = {:<24} = {:.4}",
-                        gmlg::ruleset::describe_outcome(kind, o),
-                        p.to_string(),
-                        p.eval([params.p_k, params.p_mu, params.p_g])
-                    );
-                }
-            }
-            Ok(())
-        }
-    }
-}
-
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.cmd {
@@ -831,6 +692,6 @@ fn main() -> Result<()> {
         Cmd::Pile(a) => pile(a),
         Cmd::Silo(a) => silo(a),
         Cmd::Gates(a) => gates(a),
-        Cmd::Rules(c) => rules_cmd(c),
+        Cmd::Rules(c) => rules_cli::run(c),
     }
 }

@@ -46,3 +46,33 @@ fn every_broken_file_gives_its_exact_error() {
     assert!(n >= 10, "only {n} broken files");
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
+
+#[test]
+fn a_10_mb_file_is_refused_at_once() {
+    let big = vec![b'#'; 10 << 20];
+    let e = first_error("big.rules", &big).expect("an error");
+    assert_eq!(
+        e,
+        format!(
+            "big.rules:1:1: file is {} bytes; rule files are limited to 1048576 bytes",
+            10 << 20
+        )
+    );
+}
+
+#[test]
+fn deeply_nested_and_long_inputs_are_errors_not_panics() {
+    let mut s = String::from("family collision\ncase a\n  when N S\n  ");
+    s.push_str(&"(".repeat(900));
+    s.push_str("p_k -> same\n");
+    let e = first_error("deep.rules", s.as_bytes()).unwrap();
+    assert!(e.starts_with("deep.rules:4:"), "{e}");
+    // Many lines of many tokens, under the size limit: parsed in bounded time.
+    let mut t = String::from("family collision\n");
+    for i in 0..20000 {
+        t.push_str(&format!("let x{i} = 1/2\n"));
+    }
+    t.push_str("default same\n");
+    let e = first_error("many.rules", t.as_bytes()).unwrap();
+    assert!(e.contains("a mover may not leave"), "{e}");
+}
