@@ -153,6 +153,10 @@ struct PileArgs {
     /// Seconds between checkpoints.
     #[arg(long, default_value_t = 180)]
     checkpoint_every: u64,
+    /// Update the whole lattice every time instead of only the active region (identical
+    /// results, much slower; for benchmarks and checks).
+    #[arg(long)]
+    full_updates: bool,
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
@@ -444,6 +448,7 @@ fn pile(a: PileArgs) -> Result<()> {
             };
         let mut cfg = gmlg::pile::PileConfig::new(a.size, a.seed);
         cfg.max_updates_per_grain = a.max_updates_per_grain;
+        cfg.full_updates = a.full_updates;
         if let Err(e) = cfg.validate() {
             usage(e);
         }

@@ -20,6 +20,9 @@ pub struct PileConfig {
     pub max_updates_per_grain: u64,
     /// Rows above the local surface at which a grain is injected.
     pub drop_height: usize,
+    /// Update the whole lattice every time instead of the active region (same results).
+    #[serde(default)]
+    pub full_updates: bool,
 }
 
 impl PileConfig {
@@ -29,6 +32,7 @@ impl PileConfig {
             seed,
             max_updates_per_grain: 100_000,
             drop_height: 4,
+            full_updates: false,
         }
     }
     /// Rows of the box: room for a 60° pile against the wall plus the drop zone.
@@ -153,6 +157,7 @@ impl Pile {
         for i in 1..wd - 1 {
             w.set_solid(i, 0);
         }
+        w.active_region = !cfg.full_updates;
         Ok(Pile {
             cfg,
             world: w,
@@ -176,6 +181,12 @@ impl Pile {
         movers == 0 && fluid == 0 && support_now(&self.world, rules, self.cfg.seed).1 == 0
     }
 
+    /// Switch active-region updating (on by default; results are identical either way).
+    pub fn set_active_region(&mut self, on: bool) {
+        self.world.active_region = on;
+        self.world.invalidate();
+    }
+
     /// Drop one grain and run until activity ceases or the cap is hit.
     pub fn drop_grain(&mut self, rules: &Rules) -> Result<GrainRecord, GmlgError> {
         let top = self.surface_row(DROP_COLUMN);
@@ -197,11 +208,10 @@ impl Pile {
         let mut peak = 1;
         let mut capped = false;
         loop {
-            step(&mut self.world, rules, self.cfg.seed);
+            let st = step(&mut self.world, rules, self.cfg.seed);
             lifetime += 1;
-            let (_, movers, fluid) = activity(&self.world);
-            peak = peak.max(movers);
-            if movers == 0 && fluid == 0 && support_now(&self.world, rules, self.cfg.seed).1 == 0 {
+            peak = peak.max(st.movers);
+            if st.movers == 0 && st.fluid == 0 && st.loose == 0 {
                 break;
             }
             if lifetime >= self.cfg.max_updates_per_grain {
@@ -352,6 +362,7 @@ impl Pile {
         p.world.node = node;
         p.world.hb = hb;
         p.world.update = c.update;
+        p.world.invalidate();
         p.world.outflow = c.outflow;
         p.world.outflow_potential = c.outflow_potential;
         p.grains = c.grains;

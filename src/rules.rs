@@ -178,6 +178,12 @@ impl Rules {
         })
     }
 
+    /// Whether every support entry is certain (no random draw), so support can be updated
+    /// incrementally with exactly the result of a full sweep.
+    pub fn support_deterministic(&self) -> bool {
+        self.support.entries.iter().all(|e| e & DET != 0)
+    }
+
     /// Whether an entry needs a random number at these parameter values.
     #[inline(always)]
     pub fn is_det(t: &Lookup, idx: usize) -> bool {

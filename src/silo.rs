@@ -20,6 +20,9 @@ pub struct SiloConfig {
     pub sample_every: u64,
     /// Rows above the local surface at which grains are poured.
     pub drop_height: usize,
+    /// Update the whole lattice every time (no active-region updating; same results).
+    #[serde(default)]
+    pub full_updates: bool,
 }
 
 impl SiloConfig {
@@ -31,6 +34,7 @@ impl SiloConfig {
             interval: 10,
             sample_every: 10,
             drop_height: 4,
+            full_updates: false,
         }
     }
     pub fn height(&self) -> usize {
@@ -135,6 +139,7 @@ pub fn silo_world(cfg: &SiloConfig) -> Result<World, GmlgError> {
     for i in 0..wd {
         w.set_solid(i, 0);
     }
+    w.active_region = !cfg.full_updates;
     Ok(w)
 }
 

@@ -72,7 +72,58 @@ impl Geo {
     }
 }
 
-/// Support sweep: bulk flags, bottom up by height level. Returns the number of nodes that
+/// Value of the bulk array: not bulk and holding no rest particle.
+pub const B_NONE: u8 = 0;
+/// Holds rest particles but is not bulk (loose).
+pub const B_LOOSE: u8 = 4;
+/// Mask of the bulk kinds (1 bulk, 2 perched).
+pub const B_BULK: u8 = 3;
+
+/// Support value of node (i, j) from its own state and its lower neighbours' values.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn support_of(
+    g: Geo,
+    node: &[u8],
+    hb: &[u8],
+    bulk: &[u8],
+    rules: &Rules,
+    rng: &mut Stream,
+    i: usize,
+    j: usize,
+) -> u8 {
+    let k = i * g.h + j;
+    let n = node[k];
+    let h = hb[k];
+    if h & GEOM != 0 || (n & CENTRE == 0 && h & 0x3f == 0) {
+        return B_NONE;
+    }
+    let class = |d: usize| -> u8 {
+        match g.below(i, j, d) {
+            Err(true) => 1,
+            Err(false) => 0,
+            Ok(q) => {
+                if hb[q] & SOLID != 0 {
+                    1
+                } else {
+                    let f = (node[q] >> 7) & 1;
+                    match bulk[q] & B_BULK {
+                        0 => 0,
+                        1 => 2 + f,
+                        _ => 4 + f,
+                    }
+                }
+            }
+        }
+    };
+    let idx = support_index(n & FLUID != 0, class(2), class(3), class(4));
+    match rules.pick(&rules.support, idx, rng) as u8 {
+        0 => B_LOOSE,
+        b => b,
+    }
+}
+
+/// Support sweep: bulk values, bottom up by height level. Returns the number of nodes that
 /// hold rest particles but are not bulk.
 fn support_sweep(
     g: Geo,
@@ -83,46 +134,104 @@ fn support_sweep(
     rng: &mut Stream,
 ) -> u64 {
     let mut loose = 0;
-    let t = &rules.support;
     for j in 0..g.h {
         for parity in 0..2 {
             let mut i = parity;
             while i < g.w {
-                let k = i * g.h + j;
-                let n = node[k];
-                let h = hb[k];
-                if h & GEOM != 0 || (n & CENTRE == 0 && h & 0x3f == 0) {
-                    bulk[k] = 0;
-                    i += 2;
-                    continue;
-                }
-                let class = |d: usize| -> u8 {
-                    match g.below(i, j, d) {
-                        Err(true) => 1,
-                        Err(false) => 0,
-                        Ok(q) => {
-                            if hb[q] & SOLID != 0 {
-                                1
-                            } else {
-                                let f = (node[q] >> 7) & 1;
-                                match bulk[q] {
-                                    0 => 0,
-                                    1 => 2 + f,
-                                    _ => 4 + f,
-                                }
-                            }
-                        }
-                    }
-                };
-                let idx = support_index(n & FLUID != 0, class(2), class(3), class(4));
-                let b = rules.pick(t, idx, rng) as u8;
-                bulk[k] = b;
-                loose += (b == 0) as u64;
+                let b = support_of(g, node, hb, bulk, rules, rng, i, j);
+                bulk[i * g.h + j] = b;
+                loose += (b == B_LOOSE) as u64;
                 i += 2;
             }
         }
     }
     loose
+}
+
+/// Incremental support (deterministic support tables only): re-evaluate the dirty nodes and,
+/// level by level, every node above whose lower neighbours changed. Gives exactly what a full
+/// sweep gives, at the cost of the change.
+#[allow(clippy::too_many_arguments)]
+fn support_incremental(
+    g: Geo,
+    node: &[u8],
+    hb: &[u8],
+    bulk: &mut [u8],
+    rules: &Rules,
+    dirty: &[usize],
+    sc: &mut SupportScratch,
+    loose: &mut u64,
+    newly_loose: &mut Vec<usize>,
+) {
+    let levels = 2 * g.h + 2;
+    if sc.buckets.len() != levels {
+        sc.buckets = vec![Vec::new(); levels];
+    }
+    if sc.stamp.len() != bulk.len() {
+        sc.stamp = vec![0; bulk.len()];
+        sc.seed_mark = vec![0; bulk.len()];
+        sc.epoch = 0;
+    }
+    sc.epoch = sc.epoch.wrapping_add(1);
+    if sc.epoch == 0 {
+        sc.stamp.iter_mut().for_each(|x| *x = 0);
+        sc.seed_mark.iter_mut().for_each(|x| *x = 0);
+        sc.epoch = 1;
+    }
+    let epoch = sc.epoch;
+    let mut lo = levels;
+    for &k in dirty {
+        let (i, j) = (k / g.h, k % g.h);
+        let l = 2 * j + (i & 1);
+        if sc.stamp[k] != epoch {
+            sc.stamp[k] = epoch;
+            sc.buckets[l].push(k);
+            lo = lo.min(l);
+        }
+        sc.seed_mark[k] = epoch;
+    }
+    let mut dummy = crate::rng::stream(0, 0, 0, 0);
+    let mut l = lo;
+    while l < levels {
+        let mut bucket = std::mem::take(&mut sc.buckets[l]);
+        for &k in &bucket {
+            let (i, j) = (k / g.h, k % g.h);
+            let old = bulk[k];
+            let b = support_of(g, node, hb, bulk, rules, &mut dummy, i, j);
+            bulk[k] = b;
+            *loose = *loose + (b == B_LOOSE) as u64 - (old == B_LOOSE) as u64;
+            if b == B_LOOSE && old != B_LOOSE {
+                newly_loose.push(k);
+            }
+            if b != old || sc.seed_mark[k] == epoch {
+                for d in [0usize, 1, 5] {
+                    let up = match d {
+                        0 => (j + 1 < g.h).then_some((i, j + 1)),
+                        _ => g.nb(i, j, d).filter(|&(_, nj)| nj + 1 > j || !g.periodic),
+                    };
+                    if let Some((ni, nj)) = up {
+                        let q = ni * g.h + nj;
+                        let lq = 2 * nj + (ni & 1);
+                        if lq > l && sc.stamp[q] != epoch {
+                            sc.stamp[q] = epoch;
+                            sc.buckets[lq].push(q);
+                        }
+                    }
+                }
+            }
+        }
+        bucket.clear();
+        sc.buckets[l] = bucket;
+        l += 1;
+    }
+}
+
+#[derive(Clone, Debug, Default)]
+pub struct SupportScratch {
+    buckets: Vec<Vec<usize>>,
+    stamp: Vec<u32>,
+    seed_mark: Vec<u32>,
+    epoch: u32,
 }
 
 /// Context bits of node (i, j) from the lower neighbours (see `lattice::CTX_NAMES`).
@@ -131,7 +240,7 @@ fn context(g: Geo, node: &[u8], hb: &[u8], bulk: &[u8], i: usize, j: usize) -> u
     let sup = |d: usize| -> bool {
         match g.below(i, j, d) {
             Err(solid) => solid,
-            Ok(q) => hb[q] & SOLID != 0 || bulk[q] != 0,
+            Ok(q) => hb[q] & SOLID != 0 || bulk[q] & B_BULK != 0,
         }
     };
     let mut c = 0;
@@ -165,18 +274,54 @@ fn node_tile(
     out_n: &mut [u8],
     out_h: &mut [u8],
     rng: &mut Stream,
+    mask: Option<&BlockMask>,
 ) {
     let ncols = out_n.len() / g.h;
-    for ci in 0..ncols {
-        let i = c0 + ci;
-        for j in 0..g.h {
+    tile_blocks(c0, ncols, g.h, mask, |i0, i1, j0, j1, state| {
+        if state != ON {
+            if state == RING {
+                // Static, but read by the bond stage of a neighbouring active block.
+                for i in i0..i1 {
+                    let (k, l) = (i * g.h, (i - c0) * g.h);
+                    out_n[l + j0..l + j1].copy_from_slice(&node[k + j0..k + j1]);
+                    out_h[l + j0..l + j1].copy_from_slice(&hb[k + j0..k + j1]);
+                }
+            }
+            return;
+        }
+        for i in i0..i1 {
+            for j in j0..j1 {
+                node_one(g, rules, node, hb, bulk, c0, out_n, out_h, rng, i, j);
+            }
+        }
+    });
+}
+
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn node_one(
+    g: Geo,
+    rules: &Rules,
+    node: &[u8],
+    hb: &[u8],
+    bulk: &[u8],
+    c0: usize,
+    out_n: &mut [u8],
+    out_h: &mut [u8],
+    rng: &mut Stream,
+    i: usize,
+    j: usize,
+) {
+    {
+        {
+            let ci = i - c0;
             let k = i * g.h + j;
             let l = ci * g.h + j;
             let geo = hb[k] & GEOM;
             if geo != 0 {
                 out_n[l] = 0;
                 out_h[l] = geo;
-                continue;
+                return;
             }
             let n = node[k];
             let mut h = hb[k] & 0x3f;
@@ -185,7 +330,7 @@ fn node_tile(
                 fl = (rng.next_u64() >> 32) < rules.persist_thr;
             }
             let mut s = n & 0x7f;
-            let is_bulk = bulk[k] != 0;
+            let is_bulk = bulk[k] & B_BULK != 0;
             if s & MOVERS != 0 || (!is_bulk && (s != 0 || h != 0)) {
                 let ctx = if rules.friction_ctx || (!is_bulk && rules.gravity_ctx) {
                     context(g, node, hb, bulk, i, j) as usize
@@ -294,16 +439,24 @@ fn bond_tile(
     o: &mut TileOut,
     rng: &mut Stream,
     skip_empty: bool,
+    mask: Option<&BlockMask>,
 ) {
+    let on = |i: usize, j: usize| mask.is_none_or(|m| m.on(i, j));
     // Carry over what propagation does not move: the centre rest particle, the flag, geometry.
-    for ci in 0..o.ncols {
-        for j in 0..g.h {
-            let k = (o.c0 + ci) * g.h + j;
-            let l = ci * g.h + j;
-            o.n[l] = mid_n[k] & (CENTRE | FLUID);
-            o.h[l] = mid_h[k] & GEOM;
+    // Static blocks keep their bytes (the output buffer already holds them).
+    let (c0, ncols) = (o.c0, o.ncols);
+    tile_blocks(c0, ncols, g.h, mask, |i0, i1, j0, j1, state| {
+        if state == ON {
+            for i in i0..i1 {
+                for j in j0..j1 {
+                    let k = i * g.h + j;
+                    let l = (i - c0) * g.h + j;
+                    o.n[l] = mid_n[k] & (CENTRE | FLUID);
+                    o.h[l] = mid_h[k] & GEOM;
+                }
+            }
         }
-    }
+    });
     for s in o.spill.iter_mut() {
         *s = [0, 0];
     }
@@ -314,48 +467,74 @@ fn bond_tile(
         if zs == SIDE_EMPTY && skip_empty {
             return;
         }
-        let code = rules.pick(t, bond_index(zs, SIDE_W, bulk[k] != 0, false), rng);
+        let code = rules.pick(t, bond_index(zs, SIDE_W, bulk[k] & B_BULK != 0, false), rng);
         apply_side(o, i, j, d, code & 3, code & 16 != 0);
     };
-    for ci in 0..o.ncols {
-        let i = o.c0 + ci;
-        for j in 0..g.h {
-            let x = i * g.h + j;
-            let xg = mid_h[x] & GEOM;
-            for d in 0..3 {
-                match g.nb(i, j, d) {
-                    None => {
-                        if xg == 0 || xg == SINK {
-                            wall(o, rng, i, j, d);
-                        }
-                    }
-                    Some((ni, nj)) => {
-                        let y = ni * g.h + nj;
-                        let yg = mid_h[y] & GEOM;
-                        if xg & SOLID != 0 {
-                            if yg & SOLID == 0 {
-                                wall(o, rng, ni, nj, opp(d));
-                            }
-                        } else if yg & SOLID != 0 {
-                            wall(o, rng, i, j, d);
-                        } else {
-                            let xs = side(mid_n[x], mid_h[x], d);
-                            let ys = side(mid_n[y], mid_h[y], opp(d));
-                            if xs == SIDE_EMPTY && ys == SIDE_EMPTY && skip_empty {
-                                continue;
-                            }
-                            let code =
-                                rules.pick(t, bond_index(xs, ys, bulk[x] != 0, bulk[y] != 0), rng);
-                            apply_side(o, i, j, d, code & 3, code & 16 != 0);
-                            apply_side(o, ni, nj, opp(d), (code >> 2) & 3, code & 32 != 0);
+    let mut blocks = Vec::new();
+    tile_blocks(c0, ncols, g.h, mask, |i0, i1, j0, j1, state| {
+        if state == ON {
+            blocks.push((i0, i1, j0, j1));
+        }
+    });
+    for (i0, i1, j0, j1) in blocks {
+        for i in i0..i1 {
+            for j in j0..j1 {
+                let x = i * g.h + j;
+                let xg = mid_h[x] & GEOM;
+                if mask.is_some() && xg & SOLID == 0 {
+                    // Bonds owned by a static neighbour hold no mover (static blocks border only
+                    // blocks without movers): this side keeps its rest particle.
+                    for d in 3..6 {
+                        if let Some((ni, nj)) = g.nb(i, j, d)
+                            && !on(ni, nj)
+                        {
+                            o.put(i, j, 0, mid_h[x] & (1 << d));
                         }
                     }
                 }
-            }
-            if !g.periodic && xg & SOLID == 0 {
-                for d in 3..6 {
-                    if g.nb(i, j, d).is_none() {
-                        wall(o, rng, i, j, d);
+                for d in 0..3 {
+                    match g.nb(i, j, d) {
+                        None => {
+                            if xg == 0 || xg == SINK {
+                                wall(o, rng, i, j, d);
+                            }
+                        }
+                        Some((ni, nj)) => {
+                            let y = ni * g.h + nj;
+                            let yg = mid_h[y] & GEOM;
+                            if xg & SOLID != 0 {
+                                if yg & SOLID == 0 {
+                                    wall(o, rng, ni, nj, opp(d));
+                                }
+                            } else if yg & SOLID != 0 {
+                                wall(o, rng, i, j, d);
+                            } else {
+                                let xs = side(mid_n[x], mid_h[x], d);
+                                let ys = side(mid_n[y], mid_h[y], opp(d));
+                                if xs == SIDE_EMPTY && ys == SIDE_EMPTY && skip_empty {
+                                    continue;
+                                }
+                                let code = rules.pick(
+                                    t,
+                                    bond_index(
+                                        xs,
+                                        ys,
+                                        bulk[x] & B_BULK != 0,
+                                        bulk[y] & B_BULK != 0,
+                                    ),
+                                    rng,
+                                );
+                                apply_side(o, i, j, d, code & 3, code & 16 != 0);
+                                apply_side(o, ni, nj, opp(d), (code >> 2) & 3, code & 32 != 0);
+                            }
+                        }
+                    }
+                }
+                if !g.periodic && xg & SOLID == 0 {
+                    for d in 3..6 {
+                        if g.nb(i, j, d).is_none() {
+                            wall(o, rng, i, j, d);
+                        }
                     }
                 }
             }
@@ -363,18 +542,115 @@ fn bond_tile(
     }
 }
 
-/// Activity after an update.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct StepStats {
-    /// Nodes that held rest particles but were not bulk at the start of the update.
-    pub loose: u64,
-    /// Particles removed by sinks in this update, and their potential energy.
-    pub outflow: u64,
-    pub outflow_potential: u64,
+/// Block states of a `BlockMask`.
+const OFF: u8 = 0;
+const RING: u8 = 1;
+const ON: u8 = 2;
+
+/// Visit the blocks of a tile in the canonical order (block columns, then block rows); the
+/// node and bond stages sweep nodes block by block in this order, with or without a mask,
+/// so skipping static blocks leaves every random stream unchanged.
+#[inline]
+fn tile_blocks(
+    c0: usize,
+    ncols: usize,
+    h: usize,
+    mask: Option<&BlockMask>,
+    mut f: impl FnMut(usize, usize, usize, usize, u8),
+) {
+    let mut i0 = c0;
+    while i0 < c0 + ncols {
+        let i1 = (i0 + BLOCK).min(c0 + ncols);
+        let mut j0 = 0;
+        while j0 < h {
+            let j1 = (j0 + BLOCK).min(h);
+            f(i0, i1, j0, j1, mask.map_or(ON, |m| m.state(i0, j0)));
+            j0 = j1;
+        }
+        i0 = i1;
+    }
 }
 
-/// Advance the world by one update.
-pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
+/// Block size of the active-region bookkeeping (columns × rows).
+pub const BLOCK: usize = 8;
+
+/// Which blocks an update processes: those holding movers, fluidized nodes or loose rest
+/// particles, and their neighbours.
+pub(crate) struct BlockMask {
+    state: Vec<u8>,
+    nby: usize,
+}
+
+impl BlockMask {
+    #[inline(always)]
+    fn state(&self, i: usize, j: usize) -> u8 {
+        self.state[(i / BLOCK) * self.nby + j / BLOCK]
+    }
+    #[inline(always)]
+    fn on(&self, i: usize, j: usize) -> bool {
+        self.state(i, j) == ON
+    }
+}
+
+/// Does a node need updating (movers, a fluidized flag, or loose rest particles)?
+#[inline(always)]
+fn lively(node: u8, bulk: u8) -> bool {
+    node & !CENTRE != 0 || bulk == B_LOOSE
+}
+
+/// Recompute the activity of every block by a full scan.
+fn scan_activity(w: &mut World) {
+    let (nbx, nby) = (w.width.div_ceil(BLOCK), w.height.div_ceil(BLOCK));
+    let mut act = vec![false; nbx * nby];
+    let bulk = &w.scratch.bulk;
+    for i in 0..w.width {
+        for j in 0..w.height {
+            let k = i * w.height + j;
+            if lively(w.node[k], bulk[k]) {
+                act[(i / BLOCK) * nby + j / BLOCK] = true;
+            }
+        }
+    }
+    w.block_act = act;
+}
+
+/// Blocks to process: active ones and their neighbours (ON) and, around them, the static
+/// ring (RING) whose bytes the bond stage reads.
+fn block_mask(w: &World) -> (BlockMask, usize) {
+    let (nbx, nby) = (w.width.div_ceil(BLOCK), w.height.div_ceil(BLOCK));
+    let mut state = vec![OFF; nbx * nby];
+    let mark = |state: &mut Vec<u8>, bi: usize, bj: usize, r: isize, to: u8| {
+        for di in -r..=r {
+            for dj in -r..=r {
+                let (mut x, mut y) = (bi as isize + di, bj as isize + dj);
+                if w.periodic {
+                    x = x.rem_euclid(nbx as isize);
+                    y = y.rem_euclid(nby as isize);
+                } else if x < 0 || y < 0 || x >= nbx as isize || y >= nby as isize {
+                    continue;
+                }
+                let q = x as usize * nby + y as usize;
+                state[q] = state[q].max(to);
+            }
+        }
+    };
+    for r in [(2, RING), (1, ON)] {
+        for bi in 0..nbx {
+            for bj in 0..nby {
+                if w.block_act[bi * nby + bj] {
+                    mark(&mut state, bi, bj, r.0, r.1);
+                }
+            }
+        }
+    }
+    let count = state.iter().filter(|s| **s == ON).count();
+    (BlockMask { state, nby }, count)
+}
+
+/// Bring the bulk values up to date with the state (for update `w.update`): a full sweep, or
+/// the incremental one when active-region updating is on and the support table is
+/// deterministic. Returns the number of loose nodes.
+pub fn ensure_support(w: &mut World, rules: &Rules, seed: u64) -> u64 {
     let g = Geo {
         w: w.width,
         h: w.height,
@@ -384,6 +660,86 @@ pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
     let sc = &mut w.scratch;
     if sc.bulk.len() != n {
         sc.bulk = vec![0; n];
+        w.all_dirty = true;
+    }
+    let fresh = w.support_for == Some(w.update) && !w.all_dirty && w.dirty.is_empty();
+    if fresh {
+        return w.loose;
+    }
+    let t0 = Instant::now();
+    if w.active_region && rules.support_deterministic() && !w.all_dirty && w.support_for.is_some() {
+        let dirty = std::mem::take(&mut w.dirty);
+        support_incremental(
+            g,
+            &w.node,
+            &w.hb,
+            &mut sc.bulk,
+            rules,
+            &dirty,
+            &mut sc.support,
+            &mut w.loose,
+            &mut w.newly_loose,
+        );
+        w.dirty = dirty;
+        w.dirty.clear();
+    } else {
+        let mut srng = stream(seed, w.update, 0, 0);
+        w.loose = support_sweep(g, &w.node, &w.hb, &mut sc.bulk, rules, &mut srng);
+        w.dirty.clear();
+        w.all_dirty = false;
+        w.act_valid = false;
+    }
+    w.support_for = Some(w.update);
+    w.profile.support += t0.elapsed().as_secs_f64();
+    w.loose
+}
+
+/// Activity after an update.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct StepStats {
+    /// Nodes that hold rest particles but are not bulk, after the update.
+    pub loose: u64,
+    /// Particles removed by sinks in this update, and their potential energy.
+    pub outflow: u64,
+    pub outflow_potential: u64,
+    /// Blocks processed (active-region updating), or 0 for a full update.
+    pub blocks: u64,
+    /// Movers and fluidized nodes after the update.
+    pub movers: u64,
+    pub fluid: u64,
+}
+
+/// Advance the world by one update.
+pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
+    ensure_support(w, rules, seed);
+    let g = Geo {
+        w: w.width,
+        h: w.height,
+        periodic: w.periodic,
+    };
+    let n = w.node.len();
+    let nblocks = w.width.div_ceil(BLOCK) * w.height.div_ceil(BLOCK);
+    if w.active_region && (w.block_act.len() != nblocks || !w.act_valid) {
+        scan_activity(w);
+        w.act_valid = true;
+        w.newly_loose.clear();
+    }
+    if w.active_region {
+        // Nodes that the support update (after an external edit) left loose.
+        let nby = w.height.div_ceil(BLOCK);
+        for k in std::mem::take(&mut w.newly_loose) {
+            let (i, j) = (k / w.height, k % w.height);
+            w.block_act[(i / BLOCK) * nby + j / BLOCK] = true;
+        }
+    }
+    let (mask, blocks) = if w.active_region {
+        let (m, c) = block_mask(w);
+        (Some(m), c as u64)
+    } else {
+        (None, 0)
+    };
+    let sc = &mut w.scratch;
+    if sc.mid_node.len() != n {
         sc.mid_node = vec![0; n];
         sc.mid_hb = vec![0; n];
     }
@@ -391,13 +747,30 @@ pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
     if sc.spill.len() != tiles * w.height {
         sc.spill = vec![[0, 0]; tiles * w.height];
     }
+    if mask.is_some() {
+        if sc.prev_node.len() != n {
+            sc.prev_node = vec![0; n];
+            sc.prev_hb = vec![0; n];
+        }
+        if let Some(m) = &mask {
+            for bi in 0..g.w.div_ceil(BLOCK) {
+                for bj in 0..g.h.div_ceil(BLOCK) {
+                    if m.state[bi * m.nby + bj] == ON {
+                        for i in bi * BLOCK..((bi + 1) * BLOCK).min(g.w) {
+                            let (a, b) =
+                                (i * g.h + bj * BLOCK, i * g.h + ((bj + 1) * BLOCK).min(g.h));
+                            sc.prev_node[a..b].copy_from_slice(&w.node[a..b]);
+                            sc.prev_hb[a..b].copy_from_slice(&w.hb[a..b]);
+                        }
+                    }
+                }
+            }
+        }
+    }
     let update = w.update;
-    let t0 = Instant::now();
-    let mut srng = stream(seed, update, 0, 0);
-    let loose = support_sweep(g, &w.node, &w.hb, &mut sc.bulk, rules, &mut srng);
     let t1 = Instant::now();
-
     let chunk = TILE_COLS * g.h;
+    let mask = mask.as_ref();
     {
         let (node, hb, bulk) = (&w.node, &w.hb, &sc.bulk);
         sc.mid_node
@@ -406,11 +779,21 @@ pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
             .enumerate()
             .for_each(|(t, (on, oh))| {
                 let mut rng = stream(seed, update, 1, t as u64);
-                node_tile(g, rules, node, hb, bulk, t * TILE_COLS, on, oh, &mut rng);
+                node_tile(
+                    g,
+                    rules,
+                    node,
+                    hb,
+                    bulk,
+                    t * TILE_COLS,
+                    on,
+                    oh,
+                    &mut rng,
+                    mask,
+                );
             });
     }
     let t2 = Instant::now();
-
     let skip_empty = rules.skip_empty_bonds();
     {
         let (mid_n, mid_h, bulk) = (&sc.mid_node, &sc.mid_hb, &sc.bulk);
@@ -431,7 +814,9 @@ pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
                     hgt: g.h,
                     width: g.w,
                 };
-                bond_tile(g, rules, mid_n, mid_h, bulk, &mut o, &mut rng, skip_empty);
+                bond_tile(
+                    g, rules, mid_n, mid_h, bulk, &mut o, &mut rng, skip_empty, mask,
+                );
             });
     }
     // Bits that crossed into the first column of the next tile.
@@ -452,9 +837,8 @@ pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
         }
     }
     let t3 = Instant::now();
-
     let mut out = StepStats {
-        loose,
+        blocks,
         ..Default::default()
     };
     for &k in &w.sinks {
@@ -470,18 +854,68 @@ pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
     w.outflow += out.outflow;
     w.outflow_potential += out.outflow_potential;
     w.update += 1;
+    // Nodes that changed, for the incremental support of the next update.
+    let on_blocks: Vec<(usize, usize)> = match &mask {
+        Some(m) => (0..g.w.div_ceil(BLOCK))
+            .flat_map(|bi| (0..g.h.div_ceil(BLOCK)).map(move |bj| (bi, bj)))
+            .filter(|&(bi, bj)| m.state[bi * m.nby + bj] == ON)
+            .collect(),
+        None => vec![],
+    };
+    if mask.is_some() {
+        let sc = &w.scratch;
+        for &(bi, bj) in &on_blocks {
+            for i in bi * BLOCK..((bi + 1) * BLOCK).min(g.w) {
+                for j in bj * BLOCK..((bj + 1) * BLOCK).min(g.h) {
+                    let k = i * g.h + j;
+                    if w.node[k] != sc.prev_node[k] || w.hb[k] != sc.prev_hb[k] {
+                        w.dirty.push(k);
+                    }
+                }
+            }
+        }
+    } else {
+        w.all_dirty = true;
+    }
     let t4 = Instant::now();
+    out.loose = ensure_support(w, rules, seed);
+    // Movers, fluidized nodes, and the activity of the blocks for the next update.
+    if mask.is_some() && w.act_valid {
+        let nby = g.h.div_ceil(BLOCK);
+        for &(bi, bj) in &on_blocks {
+            let mut act = false;
+            for i in bi * BLOCK..((bi + 1) * BLOCK).min(g.w) {
+                for j in bj * BLOCK..((bj + 1) * BLOCK).min(g.h) {
+                    let k = i * g.h + j;
+                    let nk = w.node[k];
+                    out.movers += (nk & MOVERS).count_ones() as u64;
+                    out.fluid += (nk >> 7) as u64;
+                    act |= lively(nk, w.scratch.bulk[k]);
+                }
+            }
+            w.block_act[bi * nby + bj] = act;
+        }
+        for k in std::mem::take(&mut w.newly_loose) {
+            let (i, j) = (k / g.h, k % g.h);
+            w.block_act[(i / BLOCK) * nby + j / BLOCK] = true;
+        }
+    } else {
+        for &nk in &w.node {
+            out.movers += (nk & MOVERS).count_ones() as u64;
+            out.fluid += (nk >> 7) as u64;
+        }
+        w.newly_loose.clear();
+    }
     let p = &mut w.profile;
     p.updates += 1;
-    p.support += (t1 - t0).as_secs_f64();
     p.node += (t2 - t1).as_secs_f64();
     p.bond += (t3 - t2).as_secs_f64();
     p.sinks += (t4 - t3).as_secs_f64();
     out
 }
 
-/// Run the support sweep alone on the current state (bulk flags and the count of loose
-/// rest nodes), without changing the state. Uses the stream the next update would use.
+/// Run the support sweep alone on the current state (bulk values and the count of loose
+/// rest nodes), without changing the state: a full sweep with the stream the next update uses.
 pub fn support_now(w: &World, rules: &Rules, seed: u64) -> (Vec<u8>, u64) {
     let g = Geo {
         w: w.width,

@@ -36,6 +36,17 @@ pub struct World {
     pub outflow_potential: u64,
     pub(crate) sinks: Vec<usize>,
     pub(crate) scratch: Scratch,
+    /// Update only the blocks that hold movers, fluidized nodes or loose rest particles (and
+    /// their neighbours); bit-identical to full updates. Off by default (dense gases gain
+    /// nothing); the pile and silo drivers turn it on.
+    pub active_region: bool,
+    pub(crate) dirty: Vec<usize>,
+    pub(crate) all_dirty: bool,
+    pub(crate) support_for: Option<u64>,
+    pub(crate) loose: u64,
+    pub(crate) block_act: Vec<bool>,
+    pub(crate) act_valid: bool,
+    pub(crate) newly_loose: Vec<usize>,
     /// Time spent per stage.
     pub profile: crate::step::Profile,
 }
@@ -46,6 +57,9 @@ pub(crate) struct Scratch {
     pub mid_node: Vec<u8>,
     pub mid_hb: Vec<u8>,
     pub spill: Vec<[u8; 2]>,
+    pub prev_node: Vec<u8>,
+    pub prev_hb: Vec<u8>,
+    pub support: crate::step::SupportScratch,
 }
 
 /// Conserved and dissipated quantities of a state.
@@ -93,6 +107,14 @@ impl World {
             sinks: vec![],
             scratch: Scratch::default(),
             profile: Default::default(),
+            active_region: false,
+            dirty: vec![],
+            all_dirty: true,
+            support_for: None,
+            loose: 0,
+            block_act: vec![],
+            act_valid: false,
+            newly_loose: vec![],
         })
     }
 
@@ -153,12 +175,14 @@ impl World {
         self.node[k] = 0;
         self.hb[k] = SOLID;
         self.sinks.retain(|s| *s != k);
+        self.all_dirty = true;
     }
 
     pub fn set_sink(&mut self, i: usize, j: usize) {
         let k = self.idx(i, j);
         self.node[k] = 0;
         self.hb[k] = SINK;
+        self.all_dirty = true;
         if !self.sinks.contains(&k) {
             self.sinks.push(k);
             self.sinks.sort();
@@ -184,6 +208,13 @@ impl World {
         debug_assert!(self.hb[k] & GEOM == 0, "set_state on geometry");
         self.node[k] = s.node & 0x7f;
         self.hb[k] = (self.hb[k] & GEOM) | (s.hb & 0x3f);
+        if !self.all_dirty {
+            self.dirty.push(k);
+        }
+        if self.act_valid {
+            let nby = self.height.div_ceil(crate::step::BLOCK);
+            self.block_act[(i / crate::step::BLOCK) * nby + j / crate::step::BLOCK] = true;
+        }
     }
 
     pub fn totals(&self) -> Totals {
@@ -231,6 +262,7 @@ impl World {
                 return Err(GmlgError::Value(format!("{name} {v} is outside [0, 1]")));
             }
         }
+        self.all_dirty = true;
         let mut rng = crate::rng::stream(seed, u64::MAX, 99, 0);
         let t1 = (density * 4294967296.0) as u64;
         let t2 = (rest_density * 4294967296.0) as u64;
@@ -254,6 +286,11 @@ impl World {
             self.hb[k] = h;
         }
         Ok(())
+    }
+
+    /// Declare that `node`/`hb` were edited directly: the next update recomputes all support.
+    pub fn invalidate(&mut self) {
+        self.all_dirty = true;
     }
 
     /// Number of tiles (column bands).

@@ -3,21 +3,48 @@
 use std::process::Command;
 
 fn gmlg(args: &[&str]) -> (i32, String, String) {
-    let o = Command::new(env!("CARGO_BIN_EXE_gmlg")).args(args).output().unwrap();
-    (o.status.code().unwrap_or(-1), String::from_utf8_lossy(&o.stdout).into(), String::from_utf8_lossy(&o.stderr).into())
+    let o = Command::new(env!("CARGO_BIN_EXE_gmlg"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        o.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&o.stdout).into(),
+        String::from_utf8_lossy(&o.stderr).into(),
+    )
 }
 
 #[test]
 fn gas_json_is_thread_independent_and_conserves_mass() {
     let run = |t: &str| {
-        let (c, out, err) = gmlg(&["gas", "--width", "96", "--height", "64", "--steps", "60", "--seed", "7", "--threads", t, "--json"]);
+        let (c, out, err) = gmlg(&[
+            "gas",
+            "--width",
+            "96",
+            "--height",
+            "64",
+            "--steps",
+            "60",
+            "--seed",
+            "7",
+            "--threads",
+            t,
+            "--json",
+        ]);
         assert_eq!(c, 0, "{err}");
         serde_json::from_str::<serde_json::Value>(&out).unwrap()
     };
     let (a, b) = (run("1"), run("2"));
     assert_eq!(a["state_hash"], b["state_hash"]);
     assert_eq!(a["mass_initial"], a["mass_final"]);
-    for k in ["mass_initial", "mass_final", "momentum_final", "kinetic_final", "state_hash", "msups"] {
+    for k in [
+        "mass_initial",
+        "mass_final",
+        "momentum_final",
+        "kinetic_final",
+        "state_hash",
+        "msups",
+    ] {
         assert!(!a[k].is_null(), "missing {k}");
     }
 }
@@ -49,19 +76,30 @@ fn rules_check_show_dump_diff_audit() {
     // Fig. 1(a): two rotated pairs at p_k/2 each, the stopped pair with 1 − p_k, with file:line.
     let (c, out, _) = gmlg(&["rules", "show", "N S", "--pk", "0.4"]);
     assert_eq!(c, 0);
-    assert!(out.contains("case fig1a at") && out.contains("collision.rules:"), "{out}");
+    assert!(
+        out.contains("case fig1a at") && out.contains("collision.rules:"),
+        "{out}"
+    );
     assert!(out.contains("NE SW") && out.contains("SE NW"));
     assert!(out.contains("each p = 1/2*p_k = 0.2000"), "{out}");
     assert!(out.contains("each p = -1/2*p_k + 1/2 = 0.3000"), "{out}");
     let (c2, out2, _) = gmlg(&["rules", "show", "9"]);
     assert_eq!(c2, 0);
-    assert_eq!(out2.lines().next(), gmlg(&["rules", "show", "0b1001"]).1.lines().next());
+    assert_eq!(
+        out2.lines().next(),
+        gmlg(&["rules", "show", "0b1001"]).1.lines().next()
+    );
     // The dump has one row per (input, outcome).
     let (c, out, _) = gmlg(&["rules", "dump", "--format", "csv", "--family", "bond"]);
     assert_eq!(c, 0);
     let rows: usize = out.lines().count() - 1;
     let t = gmlg::builtin::tables();
-    let want: usize = t.bond.entries.iter().map(|e| t.bond.branches(*e).iter().map(|b| b.1.len()).sum::<usize>()).sum();
+    let want: usize = t
+        .bond
+        .entries
+        .iter()
+        .map(|e| t.bond.branches(*e).iter().map(|b| b.1.len()).sum::<usize>())
+        .sum();
     assert_eq!(rows, want);
     // Diff against an edited copy.
     let dir = std::env::temp_dir().join(format!("gmlg-cli-rules-{}", std::process::id()));
@@ -69,7 +107,9 @@ fn rules_check_show_dump_diff_audit() {
     for f in gmlg::ruleset::RULE_FILES {
         std::fs::copy(format!("rules/{f}"), dir.join(f)).unwrap();
     }
-    let b = std::fs::read_to_string(dir.join("bond.rules")).unwrap().replace("  p_k   -> A A\n  1-p_k -> R R", "  1 -> A A");
+    let b = std::fs::read_to_string(dir.join("bond.rules"))
+        .unwrap()
+        .replace("  p_k   -> A A\n  1-p_k -> R R", "  1 -> A A");
     std::fs::write(dir.join("bond.rules"), b).unwrap();
     let (c, out, err) = gmlg(&["rules", "diff", "rules", dir.to_str().unwrap()]);
     assert_eq!(c, 0, "{err}");
@@ -81,12 +121,17 @@ fn rules_check_show_dump_diff_audit() {
     std::fs::write(dir.join("bond.rules"), "family bond\ncase a\n  when M Q\n").unwrap();
     let (c, _, err) = gmlg(&["rules", "check", "--rules", dir.to_str().unwrap()]);
     assert_eq!(c, 1);
-    assert!(err.contains("bond.rules:3:10: unknown bond side 'Q'"), "{err}");
+    assert!(
+        err.contains("bond.rules:3:10: unknown bond side 'Q'"),
+        "{err}"
+    );
     assert!(err.contains('^'));
     // And a run with --rules on the valid directory equals the built-in run.
     std::fs::copy("rules/bond.rules", dir.join("bond.rules")).unwrap();
     let h = |extra: &[&str]| {
-        let mut a = vec!["gas", "--width", "40", "--height", "40", "--steps", "50", "--json"];
+        let mut a = vec![
+            "gas", "--width", "40", "--height", "40", "--steps", "50", "--json",
+        ];
         a.extend_from_slice(extra);
         serde_json::from_str::<serde_json::Value>(&gmlg(&a).1).unwrap()["state_hash"].clone()
     };
@@ -98,12 +143,16 @@ fn rules_check_show_dump_diff_audit() {
 fn pile_writes_its_outputs_and_refuses_an_existing_dir() {
     let dir = std::env::temp_dir().join(format!("gmlg-cli-pile-{}", std::process::id()));
     let d = dir.to_str().unwrap();
-    let (c, _, err) = gmlg(&["pile", "--size", "8", "--grains", "30", "--warmup", "10", "--out", d, "--force", "--quiet"]);
+    let (c, _, err) = gmlg(&[
+        "pile", "--size", "8", "--grains", "30", "--warmup", "10", "--out", d, "--force", "--quiet",
+    ]);
     assert_eq!(c, 0, "{err}");
     for f in ["grains.csv", "run.json", "pile.png"] {
         assert!(dir.join(f).exists(), "{f}");
     }
-    let (c, _, err) = gmlg(&["pile", "--size", "8", "--grains", "30", "--out", d, "--quiet"]);
+    let (c, _, err) = gmlg(&[
+        "pile", "--size", "8", "--grains", "30", "--out", d, "--quiet",
+    ]);
     assert_eq!(c, 2);
     assert!(err.contains("exists"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();

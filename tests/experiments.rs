@@ -187,3 +187,33 @@ fn silo_angle_rises_from_low_to_high_friction() {
         "silo slope at p_mu 0.9 ({hi:.1}°) not above p_mu 0.1 ({lo:.1}°)"
     );
 }
+
+#[test]
+fn active_region_updating_is_bit_identical_to_full_updates() {
+    let r = rules(0.34);
+    let run = |active: bool| {
+        let mut p = Pile::new(PileConfig::new(20, 4)).unwrap();
+        p.set_active_region(active);
+        let mut rows = Vec::new();
+        for _ in 0..300 {
+            rows.push(p.drop_grain(&r).unwrap());
+        }
+        (rows, p.world.state_hash(), p.world.update)
+    };
+    let (a, ha, ua) = run(true);
+    let (b, hb, ub) = run(false);
+    assert_eq!(ua, ub);
+    assert_eq!(ha, hb);
+    assert_eq!(a, b);
+    // The silo too, under steady pouring.
+    let cfg = gmlg::silo::SiloConfig::new(16, 150, 3);
+    let (w1, s1) = gmlg::silo::run_silo(&cfg, &r, &|_| {}).unwrap();
+    let full = gmlg::silo::SiloConfig {
+        full_updates: true,
+        ..cfg
+    };
+    let (w2, s2) = gmlg::silo::run_silo(&full, &r, &|_| {}).unwrap();
+    assert!(!s1.is_empty());
+    assert_eq!(w1.state_hash(), w2.state_hash());
+    assert_eq!(format!("{s1:?}"), format!("{s2:?}"));
+}
