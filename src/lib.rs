@@ -14,6 +14,7 @@ pub mod rules;
 pub mod ruleset;
 pub mod silo;
 pub mod step;
+pub mod sweep;
 pub mod world;
 
 pub use error::GmlgError;
