@@ -137,7 +137,7 @@ fn run_one(set: &TableSet, size: usize, p_mu: f64, c: &GateConfig) -> Result<Gat
         Some(a) => (a.angle_of_repose, a.angle_of_marginal_stability),
         None => (f64::NAN, f64::NAN),
     };
-    if shape == "pile" && !(angle >= 15.0) {
+    if shape == "pile" && (angle.is_nan() || angle < 15.0) {
         shape = "flat".into();
     }
     Ok(GateRun {

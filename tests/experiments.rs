@@ -78,10 +78,11 @@ fn run(dir: &std::path::Path, threads: usize, stop_after: Option<u64>, resume: b
         gmlg::driver::prepare_out_dir(dir, true).unwrap();
     }
     let progress = |done: u64, _t: u64, warming: bool| {
-        if let Some(k) = stop_after {
-            if !warming && done >= k {
-                stop.store(true, Ordering::Relaxed);
-            }
+        if let Some(k) = stop_after
+            && !warming
+            && done >= k
+        {
+            stop.store(true, Ordering::Relaxed);
         }
     };
     let pool = rayon::ThreadPoolBuilder::new()
