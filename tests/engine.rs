@@ -253,7 +253,7 @@ fn tables_footprint_is_pinned() {
     );
     assert_eq!(t.gravity.entries.len(), 64 * 128 * 8);
     assert_eq!(t.bond.entries.len(), 48);
-    assert_eq!(t.support.entries.len(), 128);
+    assert_eq!(t.support.entries.len(), 1024);
     let bytes = t.to_bytes().len();
     assert!(bytes < 1 << 20, "tables grew to {bytes} bytes");
 }

@@ -756,7 +756,12 @@ fn slurm_array_with_merge_job_equals_local_and_resubmission_redoes_only_the_miss
         Ok(o) => {
             println!(
                 "skipped: no Slurm reachable (sinfo: {}); start one with `scripts/slurm-local.sh up`",
-                String::from_utf8_lossy(&o.stderr).trim()
+                String::from_utf8_lossy(&o.stderr)
+                    .lines()
+                    .map(str::trim)
+                    .filter(|l| !l.is_empty())
+                    .collect::<Vec<_>>()
+                    .join("; ")
             );
             return;
         }
