@@ -15,6 +15,7 @@ pub mod rules;
 pub mod ruleset;
 pub mod silo;
 pub mod step;
+pub mod sweep;
 pub mod world;
 
 pub use error::GmlgError;

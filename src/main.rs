@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 mod rules_cli;
+mod sweep_cli;
 
 #[derive(Parser)]
 #[command(
@@ -38,6 +39,9 @@ enum Cmd {
     /// Check, show and inspect rule sets.
     #[command(subcommand)]
     Rules(rules_cli::RulesCmd),
+    /// Ensembles: plan a sweep of runs, run it here or as a Slurm job array, merge the results.
+    #[command(subcommand)]
+    Sweep(sweep_cli::SweepCmd),
 }
 
 #[derive(Args, Clone)]
@@ -698,5 +702,6 @@ fn main() -> Result<()> {
         Cmd::Silo(a) => silo(a),
         Cmd::Gates(a) => gates(a),
         Cmd::Rules(c) => rules_cli::run(c),
+        Cmd::Sweep(c) => sweep_cli::run(c),
     }
 }
