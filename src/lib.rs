@@ -4,6 +4,7 @@
 //! selectors, in parallel and bit-identically for a seed whatever the number of threads.
 
 pub mod audit;
+pub mod bench;
 pub mod builtin;
 pub mod driver;
 pub mod error;
