@@ -19,8 +19,16 @@ impl Stat {
     pub fn of(v: &mut [f64]) -> Stat {
         v.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
         let n = v.len();
-        let median = if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) };
-        Stat { median, min: v[0], max: v[n - 1] }
+        let median = if n % 2 == 1 {
+            v[n / 2]
+        } else {
+            0.5 * (v[n / 2 - 1] + v[n / 2])
+        };
+        Stat {
+            median,
+            min: v[0],
+            max: v[n - 1],
+        }
     }
 }
 
@@ -33,7 +41,10 @@ pub struct BenchRow {
 }
 
 fn pool(n: usize) -> rayon::ThreadPool {
-    rayon::ThreadPoolBuilder::new().num_threads(n).build().expect("pool")
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n)
+        .build()
+        .expect("pool")
 }
 
 /// Full GMLG update of a periodic gas (all rule families on), million site updates per second.
@@ -59,8 +70,17 @@ pub fn gas_msups(n: usize, threads: usize, reps: usize, steps: u64) -> Stat {
 
 /// Quasi-static pile, grains per second (after `warm` grains), active region or full updates.
 pub fn pile_gps(size: usize, full: bool, warm: u64, grains: u64, reps: usize) -> Stat {
-    let rules = Rules::builtin(Params { p_k: 0.5, p_mu: 0.34, p_g: 0.1 }).expect("rules");
-    let mut p = Pile::new(PileConfig { full_updates: full, ..PileConfig::new(size, 1) }).expect("pile");
+    let rules = Rules::builtin(Params {
+        p_k: 0.5,
+        p_mu: 0.34,
+        p_g: 0.1,
+    })
+    .expect("rules");
+    let mut p = Pile::new(PileConfig {
+        full_updates: full,
+        ..PileConfig::new(size, 1)
+    })
+    .expect("pile");
     for _ in 0..warm {
         let _ = p.drop_grain(&rules);
     }
@@ -79,7 +99,9 @@ pub fn pile_gps(size: usize, full: bool, warm: u64, grains: u64, reps: usize) ->
 /// The table lookup alone: million collision-table picks per second.
 pub fn lookup_mps(reps: usize) -> Stat {
     let rules = Rules::builtin(Params::default()).expect("rules");
-    let valid: Vec<usize> = (0..8192).filter(|&i| rules.collision.entries[i] != u32::MAX).collect();
+    let valid: Vec<usize> = (0..8192)
+        .filter(|&i| rules.collision.entries[i] != u32::MAX)
+        .collect();
     let mut rng = crate::rng::stream(1, 0, 0, 0);
     let mut v: Vec<f64> = (0..reps)
         .map(|_| {
@@ -108,7 +130,11 @@ pub fn stream_copy_gbs(bytes: usize, threads: usize, reps: usize) -> Stat {
     let mut v: Vec<f64> = (0..reps)
         .map(|_| {
             let t = Instant::now();
-            p.install(|| b.par_chunks_mut(chunk).zip(a.par_chunks(chunk)).for_each(|(d, s)| d.copy_from_slice(s)));
+            p.install(|| {
+                b.par_chunks_mut(chunk)
+                    .zip(a.par_chunks(chunk))
+                    .for_each(|(d, s)| d.copy_from_slice(s))
+            });
             2.0 * bytes as f64 / t.elapsed().as_secs_f64() / 1e9
         })
         .collect();
@@ -119,11 +145,22 @@ pub fn stream_copy_gbs(bytes: usize, threads: usize, reps: usize) -> Stat {
 /// Peak resident set size of this process (kB), from /proc.
 pub fn peak_rss_kb() -> Option<u64> {
     let s = std::fs::read_to_string("/proc/self/status").ok()?;
-    s.lines().find(|l| l.starts_with("VmHWM:"))?.split_whitespace().nth(1)?.parse().ok()
+    s.lines()
+        .find(|l| l.starts_with("VmHWM:"))?
+        .split_whitespace()
+        .nth(1)?
+        .parse()
+        .ok()
 }
 
 /// Build the C yardstick in `dir` and run `variant` on an n×n lattice: MSUPS median/min/max.
-pub fn baseline(dir: &Path, variant: &str, n: usize, threads: usize, reps: usize) -> Result<Stat, String> {
+pub fn baseline(
+    dir: &Path,
+    variant: &str,
+    n: usize,
+    threads: usize,
+    reps: usize,
+) -> Result<Stat, String> {
     let exe = std::env::temp_dir().join(format!("gmlg-fhp-{}", std::process::id()));
     if !exe.exists() {
         let out = Command::new("gcc")
@@ -134,16 +171,32 @@ pub fn baseline(dir: &Path, variant: &str, n: usize, threads: usize, reps: usize
             .output()
             .map_err(|e| format!("cannot run gcc: {e}"))?;
         if !out.status.success() {
-            return Err(format!("gcc failed: {}", String::from_utf8_lossy(&out.stderr)));
+            return Err(format!(
+                "gcc failed: {}",
+                String::from_utf8_lossy(&out.stderr)
+            ));
         }
     }
     let out = Command::new(&exe)
-        .args([variant, &n.to_string(), &n.to_string(), &threads.to_string(), &reps.to_string()])
+        .args([
+            variant,
+            &n.to_string(),
+            &n.to_string(),
+            &threads.to_string(),
+            &reps.to_string(),
+        ])
         .output()
         .map_err(|e| format!("cannot run the baseline: {e}"))?;
     let text = String::from_utf8_lossy(&out.stdout);
-    let line = text.lines().find(|l| l.contains("MSUPS")).ok_or_else(|| format!("no MSUPS line in: {text}"))?;
-    let get = |k: &str| -> Option<f64> { line.split_whitespace().find_map(|t| t.strip_prefix(k)).and_then(|v| v.parse().ok()) };
+    let line = text
+        .lines()
+        .find(|l| l.contains("MSUPS"))
+        .ok_or_else(|| format!("no MSUPS line in: {text}"))?;
+    let get = |k: &str| -> Option<f64> {
+        line.split_whitespace()
+            .find_map(|t| t.strip_prefix(k))
+            .and_then(|v| v.parse().ok())
+    };
     match (get("median="), get("min="), get("max=")) {
         (Some(median), Some(min), Some(max)) => Ok(Stat { median, min, max }),
         _ => Err(format!("cannot read: {line}")),

@@ -200,11 +200,13 @@ struct SiloArgs {
 }
 
 #[derive(Args)]
-#[command(after_help = "Workloads: the full GMLG update (every rule family on) of a periodic gas at 256², 1024² and 4096² \
+#[command(
+    after_help = "Workloads: the full GMLG update (every rule family on) of a periodic gas at 256², 1024² and 4096² \
 nodes on 1 and 2 threads (MSUPS = million site updates per second); the quasi-static pile at L = 24, 48, 80 in grains \
 per second with active-region updating and with full updates; the collision table lookup alone; a STREAM-style copy \
 for the memory-bandwidth limit. With --baseline DIR (here ../shared/baseline) the C kernel fhp.c is built with gcc and \
-its `tp` and `naive` variants run on the same 1024² lattice in the same run, and our figures are printed as ratios.")]
+its `tp` and `naive` variants run on the same 1024² lattice in the same run, and our figures are printed as ratios."
+)]
 struct BenchArgs {
     /// Directory of the C yardstick (fhp.c) to build and compare with.
     #[arg(long)]
@@ -718,6 +720,13 @@ fn gates(a: GatesArgs) -> Result<()> {
 }
 
 fn main() -> Result<()> {
+    // Behave like a Unix tool when the reader goes away (`gmlg rules dump | head`): end
+    // quietly instead of panicking on a broken pipe.
+    #[cfg(unix)]
+    // SAFETY: restoring the default disposition of SIGPIPE before any thread exists.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     match cli.cmd {
         Cmd::Gas(a) => gas(a),
@@ -738,7 +747,12 @@ fn bench(a: BenchArgs) -> Result<()> {
     let mut rows: Vec<BenchRow> = Vec::new();
     let json = a.json;
     let push = |rows: &mut Vec<BenchRow>, w: String, unit: &str, t: usize, v: Stat| {
-        let r = BenchRow { workload: w, unit: unit.into(), threads: t, value: v };
+        let r = BenchRow {
+            workload: w,
+            unit: unit.into(),
+            threads: t,
+            value: v,
+        };
         if !json {
             println!(
                 "{:<36} {:>3} thr {:>10.1} {:<12} (min {:.1}, max {:.1})",
@@ -749,42 +763,91 @@ fn bench(a: BenchArgs) -> Result<()> {
     };
     for (n, steps) in [(256usize, 200u64), (1024, 20)] {
         for t in [1, 2] {
-            push(&mut rows, format!("gas {n}x{n} full update"), "MSUPS", t, gas_msups(n, t, a.reps, steps));
+            push(
+                &mut rows,
+                format!("gas {n}x{n} full update"),
+                "MSUPS",
+                t,
+                gas_msups(n, t, a.reps, steps),
+            );
         }
     }
     let rss_before = peak_rss_kb();
     if !a.no_large {
         for t in [1, 2] {
-            push(&mut rows, "gas 4096x4096 full update".into(), "MSUPS", t, gas_msups(4096, t, a.reps.min(3), 2));
+            push(
+                &mut rows,
+                "gas 4096x4096 full update".into(),
+                "MSUPS",
+                t,
+                gas_msups(4096, t, a.reps.min(3), 2),
+            );
         }
     }
     let rss = peak_rss_kb();
     for t in [1, 2] {
-        push(&mut rows, "stream copy 64 MiB".into(), "GB/s", t, stream_copy_gbs(64 << 20, t, a.reps));
+        push(
+            &mut rows,
+            "stream copy 64 MiB".into(),
+            "GB/s",
+            t,
+            stream_copy_gbs(64 << 20, t, a.reps),
+        );
     }
-    push(&mut rows, "collision table lookup".into(), "Mlookups/s", 1, lookup_mps(a.reps));
+    push(
+        &mut rows,
+        "collision table lookup".into(),
+        "Mlookups/s",
+        1,
+        lookup_mps(a.reps),
+    );
     for l in [24usize, 48, 80] {
-        push(&mut rows, format!("pile L={l} active region"), "grains/s", 1, pile_gps(l, false, 1500, 300, a.reps.min(3)));
-        push(&mut rows, format!("pile L={l} full updates"), "grains/s", 1, pile_gps(l, true, 1500, 60, a.reps.min(3)));
+        push(
+            &mut rows,
+            format!("pile L={l} active region"),
+            "grains/s",
+            1,
+            pile_gps(l, false, 1500, 300, a.reps.min(3)),
+        );
+        push(
+            &mut rows,
+            format!("pile L={l} full updates"),
+            "grains/s",
+            1,
+            pile_gps(l, true, 1500, 60, a.reps.min(3)),
+        );
     }
     if let Some(dir) = &a.baseline {
         for v in ["tp", "naive"] {
             for t in [1, 2] {
                 match baseline(dir, v, 1024, t, a.reps) {
-                    Ok(s) => push(&mut rows, format!("C baseline {v} 1024x1024"), "MSUPS", t, s),
+                    Ok(s) => push(
+                        &mut rows,
+                        format!("C baseline {v} 1024x1024"),
+                        "MSUPS",
+                        t,
+                        s,
+                    ),
                     Err(e) => eprintln!("baseline {v}: {e}"),
                 }
             }
         }
     }
-    let get = |w: &str, t: usize| rows.iter().find(|r| r.workload == w && r.threads == t).map(|r| r.value.median);
+    let get = |w: &str, t: usize| {
+        rows.iter()
+            .find(|r| r.workload == w && r.threads == t)
+            .map(|r| r.value.median)
+    };
     let mut ratios = serde_json::Map::new();
     let mut lines = Vec::new();
     let ours1 = get("gas 1024x1024 full update", 1);
     let ours2 = get("gas 1024x1024 full update", 2);
     if let (Some(o), Some(c)) = (ours1, get("C baseline tp 1024x1024", 1)) {
         ratios.insert("gas1024_vs_c_tp_1thread".into(), (o / c).into());
-        lines.push(format!("1024² 1 thread vs C tp: {:.3}× (target ≥ 1.0)", o / c));
+        lines.push(format!(
+            "1024² 1 thread vs C tp: {:.3}× (target ≥ 1.0)",
+            o / c
+        ));
     }
     if let (Some(o), Some(c)) = (ours1, get("C baseline naive 1024x1024", 1)) {
         ratios.insert("gas1024_vs_c_naive_1thread".into(), (o / c).into());
@@ -792,9 +855,15 @@ fn bench(a: BenchArgs) -> Result<()> {
     }
     if let (Some(o1), Some(o2)) = (ours1, ours2) {
         ratios.insert("gas1024_2threads_vs_1".into(), (o2 / o1).into());
-        lines.push(format!("1024² 2 threads vs 1: {:.2}× (target ≥ 1.8)", o2 / o1));
+        lines.push(format!(
+            "1024² 2 threads vs 1: {:.2}× (target ≥ 1.8)",
+            o2 / o1
+        ));
     }
-    if let (Some(g), Some(bw)) = (get("gas 4096x4096 full update", 2), get("stream copy 64 MiB", 2)) {
+    if let (Some(g), Some(bw)) = (
+        get("gas 4096x4096 full update", 2),
+        get("stream copy 64 MiB", 2),
+    ) {
         // State bytes moved per site update: node+hb read, mid written and read, node+hb
         // written, the bulk byte written and read.
         let bytes = 10.0;
@@ -802,12 +871,22 @@ fn bench(a: BenchArgs) -> Result<()> {
         ratios.insert("gas4096_fraction_of_bandwidth".into(), frac.into());
         lines.push(format!("4096² 2 threads: {:.1}% of the copy bandwidth at {bytes} state bytes per site update (target ≥ 50%)", 100.0 * frac));
     }
-    if let (Some(a1), Some(f1)) = (get("pile L=80 active region", 1), get("pile L=80 full updates", 1)) {
+    if let (Some(a1), Some(f1)) = (
+        get("pile L=80 active region", 1),
+        get("pile L=80 full updates", 1),
+    ) {
         ratios.insert("pile80_active_vs_full".into(), (a1 / f1).into());
-        lines.push(format!("pile L=80 active region vs full updates: {:.1}× (target ≥ 20)", a1 / f1));
+        lines.push(format!(
+            "pile L=80 active region vs full updates: {:.1}× (target ≥ 20)",
+            a1 / f1
+        ));
     }
     if let (Some(b), Some(r)) = (rss_before, rss) {
-        lines.push(format!("peak RSS {} MB after the 4096² runs ({} MB before)", r / 1024, b / 1024));
+        lines.push(format!(
+            "peak RSS {} MB after the 4096² runs ({} MB before)",
+            r / 1024,
+            b / 1024
+        ));
         ratios.insert("peak_rss_kb".into(), r.into());
     }
     if a.json {

@@ -39,11 +39,26 @@ impl Geo {
             _ => (-1, odd),
         };
         let (mut ni, mut nj) = (i as isize + di, j as isize + dj);
-        if self.periodic {
-            ni = ni.rem_euclid(self.w as isize);
-            nj = nj.rem_euclid(self.h as isize);
-        } else if ni < 0 || nj < 0 || ni >= self.w as isize || nj >= self.h as isize {
-            return None;
+        let (w, h) = (self.w as isize, self.h as isize);
+        if ni < 0 || nj < 0 || ni >= w || nj >= h {
+            if !self.periodic {
+                return None;
+            }
+            // A neighbour is at most one step away: wrap without a division.
+            ni += if ni < 0 {
+                w
+            } else if ni >= w {
+                -w
+            } else {
+                0
+            };
+            nj += if nj < 0 {
+                h
+            } else if nj >= h {
+                -h
+            } else {
+                0
+            };
         }
         Some((ni as usize, nj as usize))
     }
@@ -61,12 +76,13 @@ impl Geo {
             2 => i as isize + 1,
             _ => i as isize - 1,
         };
-        let ni = if self.periodic {
-            ni.rem_euclid(self.w as isize)
-        } else if ni < 0 || ni >= self.w as isize {
-            return Err(true);
-        } else {
+        let w = self.w as isize;
+        let ni = if ni >= 0 && ni < w {
             ni
+        } else if self.periodic {
+            if ni < 0 { ni + w } else { ni - w }
+        } else {
+            return Err(true);
         };
         Ok(ni as usize * self.h + nj as usize)
     }
