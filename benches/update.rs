@@ -1,29 +1,44 @@
-//! Criterion benchmarks: the full GMLG update on a gas, and the table lookup alone.
+//! Criterion benchmarks: the full GMLG update on a gas (256², 1024², 4096²; 1 and 2
+//! threads), the pile workload in grains (L = 24, 48, 80), and the table lookup alone.
+//! `gmlg bench` runs the same workloads with median/min/max and the C yardstick.
 
 use criterion::{Criterion, black_box, criterion_group, criterion_main};
+use gmlg::pile::{Pile, PileConfig};
 use gmlg::{Params, Rules, World, step};
 
 fn gas_update(c: &mut Criterion) {
     let rules = Rules::builtin(Params::default()).unwrap();
-    for &(n, threads) in &[(256usize, 1usize), (256, 2), (1024, 1), (1024, 2)] {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        let mut w = World::new(n, n, true).unwrap();
-        w.fill_random(0.2, 0.05, 1).unwrap();
-        c.bench_function(&format!("gas {n}x{n} {threads} thread(s)"), |b| {
-            b.iter(|| pool.install(|| step(&mut w, &rules, 1)))
-        });
+    let mut g = c.benchmark_group("gas full update");
+    g.sample_size(10);
+    for &n in &[256usize, 1024, 4096] {
+        for threads in [1usize, 2] {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            let mut w = World::new(n, n, true).unwrap();
+            w.fill_random(0.2, 0.05, 1).unwrap();
+            g.bench_function(format!("{n}x{n} {threads} thread(s)"), |b| b.iter(|| pool.install(|| step(&mut w, &rules, 1))));
+        }
     }
+    g.finish();
+}
+
+fn pile_grains(c: &mut Criterion) {
+    let rules = Rules::builtin(Params { p_k: 0.5, p_mu: 0.34, p_g: 0.1 }).unwrap();
+    let mut g = c.benchmark_group("pile grain");
+    g.sample_size(20);
+    for &l in &[24usize, 48, 80] {
+        let mut p = Pile::new(PileConfig::new(l, 1)).unwrap();
+        for _ in 0..(60 * l) {
+            p.drop_grain(&rules).unwrap();
+        }
+        g.bench_function(format!("L={l} one grain (active region)"), |b| b.iter(|| p.drop_grain(&rules).unwrap()));
+    }
+    g.finish();
 }
 
 fn lookup(c: &mut Criterion) {
     let rules = Rules::builtin(Params::default()).unwrap();
     let mut rng = gmlg::rng::stream(1, 0, 0, 0);
-    let valid: Vec<usize> = (0..8192)
-        .filter(|&i| rules.collision.entries[i] != u32::MAX)
-        .collect();
+    let valid: Vec<usize> = (0..8192).filter(|&i| rules.collision.entries[i] != u32::MAX).collect();
     c.bench_function("collision lookup x1024", |b| {
         b.iter(|| {
             let mut acc = 0u32;
@@ -35,5 +50,5 @@ fn lookup(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, gas_update, lookup);
+criterion_group!(benches, gas_update, pile_grains, lookup);
 criterion_main!(benches);
