@@ -3,6 +3,7 @@
 //! 128-state transition tables; [`step`] updates a [`World`] by table lookups with random
 //! selectors, in parallel and bit-identically for a seed whatever the number of threads.
 
+pub mod analyze;
 pub mod audit;
 pub mod bench;
 pub mod builtin;
