@@ -4,6 +4,9 @@
 //! Every function is pure (the bootstrap takes a seed) and tested on synthetic data with known
 //! answers in `tests/analyze.rs`.
 
+// Small fixed-size numeric loops read best with indices.
+#![allow(clippy::needless_range_loop)]
+
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use rustfft::{FftPlanner, num_complex::Complex};
@@ -74,7 +77,7 @@ pub fn log_density(samples: &[f64], b: Binning) -> Density {
         discrete: b.discrete,
         bins_per_decade: b.bins_per_decade,
     };
-    if pos.is_empty() || !(b.bins_per_decade > 0.0) {
+    if pos.is_empty() || b.bins_per_decade.is_nan() || b.bins_per_decade <= 0.0 {
         return d;
     }
     pos.sort_by(|a, b| a.total_cmp(b));
@@ -463,7 +466,7 @@ pub fn collapse_best_alpha(curves: &[Curve], lambda: f64) -> Option<(f64, f64)> 
 /// Best (α, λ, spread) of a set of curves: λ on a grid of 0.01 over `lambda_range`, then a
 /// golden-section refinement within ±0.01 of the best grid value, α exact for each λ.
 pub fn fit_collapse_curves(curves: &[Curve], lambda_range: (f64, f64)) -> Option<(f64, f64, f64)> {
-    let eval = |l: f64| collapse_best_alpha(curves, l).map(|(a, s)| (a, s));
+    let eval = |l: f64| collapse_best_alpha(curves, l);
     let mut best: Option<(f64, f64, f64)> = None;
     let steps = ((lambda_range.1 - lambda_range.0) / 0.01).round().max(1.0) as usize;
     for i in 0..=steps {

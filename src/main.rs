@@ -6,6 +6,7 @@ use gmlg::{Params, Rules, World};
 use std::path::PathBuf;
 use std::time::Instant;
 
+mod analyze_cli;
 mod rules_cli;
 mod sweep_cli;
 
@@ -44,6 +45,8 @@ enum Cmd {
     /// Ensembles: plan a sweep of runs, run it here or as a Slurm job array, merge the results.
     #[command(subcommand)]
     Sweep(sweep_cli::SweepCmd),
+    /// Analyse pile, silo and merged sweep outputs: densities, fits, spectra, the paper's figures.
+    Analyze(analyze_cli::AnalyzeArgs),
 }
 
 #[derive(Args, Clone)]
@@ -727,6 +730,7 @@ fn main() -> Result<()> {
         Cmd::Bench(a) => bench(a),
         Cmd::Rules(c) => rules_cli::run(c),
         Cmd::Sweep(c) => sweep_cli::run(c),
+        Cmd::Analyze(a) => analyze_cli::run(a),
     }
 }
 

@@ -123,7 +123,7 @@ fn spectral_peak_of_noisy_periodic_series() {
     let (n, period) = (8192usize, 400.0);
     let series: Vec<Vec<f64>> = (0..12)
         .map(|k| {
-            let phase = r.random::<f64>() * 6.283;
+            let phase = r.random::<f64>() * std::f64::consts::TAU;
             let mut red = 0.0;
             (0..n + 37 * k) // unequal lengths: truncated to the shortest
                 .map(|t| {

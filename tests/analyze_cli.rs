@@ -1,0 +1,217 @@
+//! `gmlg analyze` end to end on small pile and silo runs, and its one-line errors.
+
+use std::path::Path;
+use std::process::Command;
+
+fn gmlg(args: &[&str]) -> (i32, String, String) {
+    let o = Command::new(env!("CARGO_BIN_EXE_gmlg"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        o.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&o.stdout).into(),
+        String::from_utf8_lossy(&o.stderr).into(),
+    )
+}
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("gmlg-analyze-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn assert_png(p: &Path) {
+    let f = std::fs::File::open(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    assert!(f.metadata().unwrap().len() > 0);
+    let mut r = png::Decoder::new(std::io::BufReader::new(f))
+        .read_info()
+        .unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    let mut buf = vec![0; r.output_buffer_size().unwrap()];
+    let info = r.next_frame(&mut buf).unwrap();
+    assert!(info.width >= 640 && info.height >= 480, "{}", p.display());
+    // Not a blank image: labels, axes and curves leave many non-white pixels.
+    let dark = buf
+        .chunks(3)
+        .filter(|px| px.iter().any(|&c| c < 128))
+        .count();
+    assert!(dark > 1000, "{}: {dark} dark pixels", p.display());
+}
+
+#[test]
+fn analyze_piles_and_silos() {
+    let t = tmp("run");
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let mut dirs = vec![];
+    for l in ["8", "12"] {
+        let out = t.join(format!("pile{l}"));
+        let (c, _, e) = gmlg(&[
+            "pile",
+            "--size",
+            l,
+            "--grains",
+            "300",
+            "--warmup",
+            "50",
+            "--quiet",
+            "--force",
+            "--out",
+            &s(&out),
+        ]);
+        assert_eq!(c, 0, "{e}");
+        dirs.push(s(&out));
+    }
+    for pmu in ["0.3", "0.7"] {
+        let out = t.join(format!("silo{pmu}"));
+        let (c, _, e) = gmlg(&[
+            "silo",
+            "--width",
+            "10",
+            "--grains",
+            "200",
+            "--pmu",
+            pmu,
+            "--quiet",
+            "--force",
+            "--out",
+            &s(&out),
+        ]);
+        assert_eq!(c, 0, "{e}");
+        dirs.push(s(&out));
+    }
+    let rep = t.join("report");
+    let mut args = vec!["analyze".to_string()];
+    args.extend(dirs);
+    args.extend(["--out".into(), s(&rep), "--boot".into(), "20".into()]);
+    let args: Vec<&str> = args.iter().map(|a| a.as_str()).collect();
+    let (c, out, e) = gmlg(&args);
+    assert_eq!(c, 0, "{e}");
+    assert!(
+        out.contains("2 pile runs in 2 groups, 2 silo runs"),
+        "{out}"
+    );
+    for f in [
+        "fig4_angle",
+        "fig6_mass",
+        "fig7_spectra",
+        "fig8_lifetime",
+        "fig9_droplets",
+        "fig10_stretched",
+        "fig12_dissipated",
+    ] {
+        assert_png(&rep.join(format!("{f}.png")));
+    }
+    for f in [
+        "fig4_angle.csv",
+        "fig6_mass.csv",
+        "fig7_spectra.csv",
+        "fig8_lifetime_density.csv",
+        "fig9_droplets_density.csv",
+        "fig12_dissipated.csv",
+    ] {
+        let text = std::fs::read_to_string(rep.join(f)).unwrap();
+        assert!(text.lines().count() > 1, "{f} empty");
+    }
+    // Fig. 11 needs two p_mu at one size: skipped with a note, not an error.
+    assert!(e.contains("fig11_friction skipped"), "{e}");
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(rep.join("analysis.json")).unwrap()).unwrap();
+    for k in [
+        "inputs",
+        "groups",
+        "binning",
+        "angles",
+        "spectra",
+        "lifetime",
+        "droplets",
+        "stretched_exponential",
+        "dissipated",
+        "figures",
+        "notes",
+    ] {
+        assert!(j.get(k).is_some(), "analysis.json lacks {k}");
+    }
+    assert_eq!(j["groups"].as_array().unwrap().len(), 2);
+    assert_eq!(j["angles"]["rows"].as_array().unwrap().len(), 2);
+    assert!(j["figures"]["fig11_friction"]["skipped"].is_string());
+    let spectra = j["spectra"]["per_size"].as_array().unwrap();
+    assert_eq!(spectra.len(), 2);
+    assert!(spectra[0]["peak"]["frequency"].as_f64().unwrap() > 0.0);
+    for pl in j["lifetime"]["power_law"].as_array().unwrap() {
+        assert!(
+            pl.get("fit").is_some() || pl.get("skipped").is_some(),
+            "{pl}"
+        );
+    }
+    let coll = &j["lifetime"]["collapse"];
+    assert!(
+        coll.get("alpha").is_some() || coll.get("skipped").is_some(),
+        "{coll}"
+    );
+    let _ = std::fs::remove_dir_all(&t);
+}
+
+#[test]
+fn analyze_rejects_bad_input_in_one_line() {
+    let t = tmp("bad");
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let rep = s(&t.join("rep"));
+    // A directory that is none of the three kinds.
+    let empty = t.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let (c, _, e) = gmlg(&["analyze", &s(&empty), "--out", &rep]);
+    assert_eq!(c, 2);
+    assert_eq!(e.trim().lines().count(), 1, "{e}");
+    assert!(e.contains("neither a pile output"), "{e}");
+    // A malformed grains.csv: file:line.
+    let bad = t.join("bad");
+    std::fs::create_dir_all(&bad).unwrap();
+    std::fs::write(
+        bad.join("run.json"),
+        r#"{"size": 8, "params": {"p_k": 0.5, "p_mu": 0.5, "p_g": 0.1}}"#,
+    )
+    .unwrap();
+    std::fs::write(
+        bad.join("grains.csv"),
+        "grain,mass,lifetime,outflow,dissipated,potential,peak_movers,capped\n0,10,5,0,3,100,2,0\n1,11,x,0,3,100,2,0\n",
+    )
+    .unwrap();
+    let (c, _, e) = gmlg(&["analyze", &s(&bad), "--out", &rep]);
+    assert_eq!(c, 2);
+    assert_eq!(e.trim().lines().count(), 1, "{e}");
+    assert!(e.contains("grains.csv:3:"), "{e}");
+    // Not a directory at all.
+    let (c, _, e) = gmlg(&["analyze", &s(&t.join("nope")), "--out", &rep]);
+    assert_eq!(c, 2);
+    assert!(e.contains("not a directory"), "{e}");
+    let _ = std::fs::remove_dir_all(&t);
+}
+
+#[test]
+fn analyze_reads_a_merged_sweep() {
+    let t = tmp("sweep");
+    let s = |p: &Path| p.to_str().unwrap().to_string();
+    let sw = s(&t.join("sw"));
+    for a in [
+        vec![
+            "sweep", "plan", "--sizes", "8,12", "--pmu", "0.5,0.7", "--runs", "2", "--grains",
+            "200", "--warmup", "50", "--out", &sw,
+        ],
+        vec!["sweep", "local", &sw, "--jobs", "2", "--quiet"],
+        vec!["sweep", "merge", &sw],
+    ] {
+        let (c, _, e) = gmlg(&a);
+        assert_eq!(c, 0, "{a:?}: {e}");
+    }
+    let rep = t.join("rep");
+    let (c, out, e) = gmlg(&["analyze", &sw, "--out", &s(&rep), "--boot", "10"]);
+    assert_eq!(c, 0, "{e}");
+    assert!(out.contains("8 pile runs in 4 groups"), "{out}");
+    assert_png(&rep.join("fig11_friction.png"));
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(rep.join("analysis.json")).unwrap()).unwrap();
+    assert_eq!(j["friction"]["size"], 12);
+    assert!(j["figures"]["fig4_angle"]["skipped"].is_string());
+    let _ = std::fs::remove_dir_all(&t);
+}
