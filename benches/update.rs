@@ -12,17 +12,27 @@ fn gas_update(c: &mut Criterion) {
     g.sample_size(10);
     for &n in &[256usize, 1024, 4096] {
         for threads in [1usize, 2] {
-            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
             let mut w = World::new(n, n, true).unwrap();
             w.fill_random(0.2, 0.05, 1).unwrap();
-            g.bench_function(format!("{n}x{n} {threads} thread(s)"), |b| b.iter(|| pool.install(|| step(&mut w, &rules, 1))));
+            g.bench_function(format!("{n}x{n} {threads} thread(s)"), |b| {
+                b.iter(|| pool.install(|| step(&mut w, &rules, 1)))
+            });
         }
     }
     g.finish();
 }
 
 fn pile_grains(c: &mut Criterion) {
-    let rules = Rules::builtin(Params { p_k: 0.5, p_mu: 0.34, p_g: 0.1 }).unwrap();
+    let rules = Rules::builtin(Params {
+        p_k: 0.5,
+        p_mu: 0.34,
+        p_g: 0.1,
+    })
+    .unwrap();
     let mut g = c.benchmark_group("pile grain");
     g.sample_size(20);
     for &l in &[24usize, 48, 80] {
@@ -30,7 +40,9 @@ fn pile_grains(c: &mut Criterion) {
         for _ in 0..(60 * l) {
             p.drop_grain(&rules).unwrap();
         }
-        g.bench_function(format!("L={l} one grain (active region)"), |b| b.iter(|| p.drop_grain(&rules).unwrap()));
+        g.bench_function(format!("L={l} one grain (active region)"), |b| {
+            b.iter(|| p.drop_grain(&rules).unwrap())
+        });
     }
     g.finish();
 }
@@ -38,7 +50,9 @@ fn pile_grains(c: &mut Criterion) {
 fn lookup(c: &mut Criterion) {
     let rules = Rules::builtin(Params::default()).unwrap();
     let mut rng = gmlg::rng::stream(1, 0, 0, 0);
-    let valid: Vec<usize> = (0..8192).filter(|&i| rules.collision.entries[i] != u32::MAX).collect();
+    let valid: Vec<usize> = (0..8192)
+        .filter(|&i| rules.collision.entries[i] != u32::MAX)
+        .collect();
     c.bench_function("collision lookup x1024", |b| {
         b.iter(|| {
             let mut acc = 0u32;

@@ -12,6 +12,7 @@ pub mod error;
 pub mod gates;
 pub mod pile;
 pub mod render;
+pub mod reproduce;
 pub mod rng;
 pub mod rules;
 pub mod ruleset;

@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 mod analyze_cli;
+mod reproduce_cli;
 mod rules_cli;
 mod sweep_cli;
 
@@ -37,6 +38,8 @@ enum Cmd {
     Silo(SiloArgs),
     /// Run the calibration gates (MODEL.md §10) on a rule set: does it make a pile like the paper's?
     Gates(GatesArgs),
+    /// Reproduce the paper's results V1–V7: run every experiment, analyse, write report.md.
+    Reproduce(reproduce_cli::ReproduceArgs),
     /// Benchmark the standard workloads (median, min, max), optionally against the C yardstick.
     Bench(BenchArgs),
     /// Check, show and inspect rule sets.
@@ -737,6 +740,7 @@ fn main() -> Result<()> {
         Cmd::Silo(a) => silo(a),
         Cmd::Gates(a) => gates(a),
         Cmd::Bench(a) => bench(a),
+        Cmd::Reproduce(a) => reproduce_cli::run(a),
         Cmd::Rules(c) => rules_cli::run(c),
         Cmd::Sweep(c) => sweep_cli::run(c),
         Cmd::Analyze(a) => analyze_cli::run(a),

@@ -157,3 +157,32 @@ fn pile_writes_its_outputs_and_refuses_an_existing_dir() {
     assert!(err.contains("exists"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn reproduce_quick_writes_a_complete_report() {
+    let dir = std::env::temp_dir().join(format!("gmlg-cli-repro-{}", std::process::id()));
+    let (c, out, err) = gmlg(&["reproduce", "--quick", "--out", dir.to_str().unwrap()]);
+    assert_eq!(c, 0, "{err}");
+    assert!(out.contains("report:"), "{out}");
+    let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    for v in ["V1", "V2", "V3", "V4", "V5", "V6", "V7"] {
+        assert!(
+            report.contains(&format!("| {v} |")),
+            "{v} missing:\n{report}"
+        );
+    }
+    assert!(
+        report.contains("![fig4_angle.png](analysis/fig4_angle.png)"),
+        "{report}"
+    );
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("verdicts.json")).unwrap()).unwrap();
+    assert_eq!(v.as_array().unwrap().len(), 7);
+    for r in v.as_array().unwrap() {
+        assert!(["reproduced", "partly", "not"].contains(&r["verdict"].as_str().unwrap()));
+    }
+    // A second run reuses every finished task.
+    let (c, _, err) = gmlg(&["reproduce", "--quick", "--out", dir.to_str().unwrap()]);
+    assert_eq!(c, 0, "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
