@@ -68,26 +68,9 @@ pub fn family_index(kind: FamilyKind) -> usize {
 pub fn describe_input(c: &Compiled, kind: FamilyKind, i: usize) -> String {
     let f = &c.files[family_index(kind)];
     match kind {
-        FamilyKind::Bond => {
-            let (x, y, bx, by) = bond_from_index(i);
-            format!(
-                "{} {}{}{}",
-                BOND_IN_NAMES[x as usize],
-                BOND_IN_NAMES[y as usize],
-                if bx { " bulk(X)" } else { "" },
-                if by { " bulk(Y)" } else { "" }
-            )
+        FamilyKind::Bond | FamilyKind::Support => {
+            crate::ruleset::expand::describe_input(kind, i, 0, &[])
         }
-        FamilyKind::Support => match support_from_index(i) {
-            Some((fl, se, s, sw)) => format!(
-                "{} SE={} S={} SW={}",
-                if fl { "fluidized" } else { "undisturbed" },
-                CLASS_NAMES[se as usize],
-                CLASS_NAMES[s as usize],
-                CLASS_NAMES[sw as usize]
-            ),
-            None => "-".into(),
-        },
         _ => {
             let (ctx, s) = node_input(i);
             let mut d = s.notation();

@@ -312,7 +312,8 @@ fn add_to(dist: &mut Dist, code: u32, p: &Poly, f: &RuleFile, loc: Loc) -> Resul
     Ok(())
 }
 
-fn describe_input(kind: FamilyKind, input: usize, ctx: u8, ctx_bits: &[u8]) -> String {
+/// A readable description of a table input (`ctx`: the full context value of node families).
+pub fn describe_input(kind: FamilyKind, input: usize, ctx: u8, ctx_bits: &[u8]) -> String {
     match kind {
         FamilyKind::Bond => {
             let (x, y, bx, by) = bond_from_index(input);
