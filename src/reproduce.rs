@@ -233,17 +233,28 @@ pub fn verdicts(dir: &Path) -> Result<Vec<Verdict>, GmlgError> {
         note: "mean repose angle (+ marginal − repose) per p_mu".into(),
     });
 
-    // V2, V3: mass series at p_mu = 0.34.
+    // V2, V3: mass series at p_mu = 0.34. A spectral peak must be a local maximum inside the
+    // searched range: the largest power of a red spectrum sits at its lowest searched bin,
+    // which is no peak at all.
     let mass = read_merged_piles(&dir.join("sweeps/mass/merged")).unwrap_or_default();
-    let spec = |l: usize| -> Option<(f64, f64, usize)> {
+    let spec = |l: usize| -> Option<(f64, f64, usize, bool)> {
         let r = mass
             .iter()
             .find(|((ll, p), _)| *ll == l && p.starts_with("0.34"))?
             .1;
         let series: Vec<&[f64]> = r.mass.iter().map(|s| s.as_slice()).collect();
         let s = power_spectrum(&series, true)?;
-        let pk = spectral_peak(&s, 2)?;
-        Some((pk.frequency, pk.prominence, s.n_series))
+        let skip = 2;
+        let pk = spectral_peak(&s, skip)?;
+        let p = &s.power;
+        let red = pk.index == skip;
+        let interior = (skip + 1..p.len().saturating_sub(1))
+            .filter(|&k| p[k] > p[k - 1] && p[k] > p[k + 1])
+            .max_by(|&a, &b| p[a].total_cmp(&p[b]))?;
+        let mut sorted = p[skip..].to_vec();
+        sorted.sort_by(|a, b| a.total_cmp(b));
+        let med = sorted[sorted.len() / 2].max(f64::MIN_POSITIVE);
+        Some((s.freq[interior], p[interior] / med, s.n_series, red))
     };
     let (s24, s48) = (spec(24), spec(48));
     let cv = |l: usize| -> Option<f64> {
@@ -254,9 +265,14 @@ pub fn verdicts(dir: &Path) -> Result<Vec<Verdict>, GmlgError> {
     };
     match (s24, s48) {
         (Some(a), Some(b)) => {
-            // Quasi-periodic at the paper's scale: a prominent peak at L = 48 with a period
-            // within a factor 4 of 4000 grains, clearly more prominent than at L = 24.
-            let v2 = if b.1 > 2.0 * a.1 && (1.0 / b.0 / 4000.0).ln().abs() < 4f64.ln() {
+            let red = if a.3 || b.3 {
+                " (the spectrum is largest at its lowest searched frequency: red, no dominant period)"
+            } else {
+                ""
+            };
+            // Quasi-periodic at the paper's scale: an interior peak at L = 48 with a period
+            // within a factor 4 of 4000 grains, more than twice as prominent as at L = 24.
+            let v2 = if b.1 > 2.0 * a.1 && (1.0 / b.0 / 4000.0).ln().abs() < 4f64.ln() && !b.3 {
                 "partly"
             } else {
                 "not"
@@ -265,18 +281,26 @@ pub fn verdicts(dir: &Path) -> Result<Vec<Verdict>, GmlgError> {
                 id: "V2",
                 result: "pile mass vs grains, p_mu = 0.34",
                 paper: "L = 24 irregular on many scales; L = 48 quasi-periodic, period ≈ 4000".into(),
-                measured: format!("spectral peak prominence (peak / median power) L=24: {:.0}, L=48: {:.0}; mass CV L=24 {:.3}, L=48 {:.3}", a.1, b.1, cv(24).unwrap_or(f64::NAN), cv(48).unwrap_or(f64::NAN)),
+                measured: format!(
+                    "largest interior spectral peak (power / median): L=24 {:.0} at {:.2e}, L=48 {:.0} at {:.2e}{red}; mass CV L=24 {:.3}, L=48 {:.3}",
+                    a.1,
+                    a.0,
+                    b.1,
+                    b.0,
+                    cv(24).unwrap_or(f64::NAN),
+                    cv(48).unwrap_or(f64::NAN)
+                ),
                 verdict: v2,
-                note: "'partly': the L = 48 spectral peak is more than twice as prominent as at L = 24 and its period is within a factor 4 of 4000 grains; 'reproduced' is not claimed from a spectrum alone".into(),
+                note: "'partly': an interior L = 48 spectral peak more than twice as prominent as at L = 24, period within a factor 4 of 4000 grains, and the spectrum not largest at its lowest frequency; 'reproduced' is not claimed from a spectrum alone".into(),
             });
-            let near = (b.0 / 2.5e-4).ln().abs() < 2f64.ln();
+            let near = (b.0 / 2.5e-4).ln().abs() < 2f64.ln() && !b.3;
             v.push(Verdict {
                 id: "V3",
                 result: "power spectrum of the mass",
                 paper: "peak at f ≈ 2.5·10⁻⁴ per grain for L = 48; none for L = 24 (25 runs)".into(),
-                measured: format!("L=48 peak at {:.2e} per grain (period {:.0}); L=24 peak at {:.2e}; {} runs per size", b.0, 1.0 / b.0, a.0, b.2),
+                measured: format!("L=48: largest interior peak at {:.2e} per grain (period {:.0}); L=24: at {:.2e}; {} runs per size{red}", b.0, 1.0 / b.0, a.0, b.2),
                 verdict: if near && b.1 > 2.0 * a.1 { "partly" } else { "not" },
-                note: "'partly': peak within a factor 2 of the paper's and more prominent than at L = 24".into(),
+                note: "'partly': an interior local maximum within a factor 2 of the paper's frequency, more prominent than at L = 24, the spectrum not largest at its lowest frequency".into(),
             });
         }
         _ => {
@@ -442,11 +466,34 @@ pub fn write_report(
         "# gmlg reproduce {} — the paper's results V1–V7\n",
         if full { "--full" } else { "--quick" }
     );
+    // Compute time of every task (a rerun reuses finished tasks, so this invocation's wall
+    // time alone would understate it).
+    let (mut task_secs, mut tasks) = (0.0, 0usize);
+    for sweep in std::fs::read_dir(dir.join("sweeps"))
+        .into_iter()
+        .flatten()
+        .flatten()
+    {
+        for t in std::fs::read_dir(sweep.path().join("tasks"))
+            .into_iter()
+            .flatten()
+            .flatten()
+        {
+            for f in ["run.json", "angle.json"] {
+                if let Ok(b) = std::fs::read(t.path().join(f))
+                    && let Ok(j) = serde_json::from_slice::<serde_json::Value>(&b)
+                    && let Some(w) = j["wall_seconds"].as_f64()
+                {
+                    task_secs += w;
+                    tasks += 1;
+                }
+            }
+        }
+    }
     let _ = writeln!(
         s,
-        "gmlg {}, rules hash in every run.json; wall time {:.0} s.\n",
-        crate::VERSION,
-        seconds
+        "gmlg {}, rules hash in every run.json; {tasks} runs, {task_secs:.0} s of compute (sum over runs); this invocation took {seconds:.0} s.\n",
+        crate::VERSION
     );
     let _ = writeln!(
         s,
