@@ -50,15 +50,11 @@ impl PileConfig {
                 self.size
             )));
         }
-        let nodes = self.width() as f64 * self.height() as f64;
-        if nodes > 2e8 {
-            return Err(GmlgError::Size(format!(
-                "--size {}: the box would hold {:.2e} nodes and need about {:.1} GiB",
-                self.size,
-                nodes,
-                nodes * 5.0 / (1u64 << 30) as f64
-            )));
-        }
+        crate::world::check_box_memory(
+            &format!("--size {}: the box", self.size),
+            self.width(),
+            self.height(),
+        )?;
         if self.max_updates_per_grain == 0 {
             return Err(GmlgError::Value(
                 "--max-updates-per-grain must be at least 1".into(),

@@ -47,15 +47,11 @@ impl SiloConfig {
                 self.width
             )));
         }
-        let nodes = (self.width + 2) as f64 * self.height() as f64;
-        if nodes > 2e8 {
-            return Err(GmlgError::Size(format!(
-                "--width {}: the silo would hold {:.2e} nodes and need about {:.1} GiB",
-                self.width,
-                nodes,
-                nodes * 5.0 / (1u64 << 30) as f64
-            )));
-        }
+        crate::world::check_box_memory(
+            &format!("--width {}: the silo", self.width),
+            self.width + 2,
+            self.height(),
+        )?;
         if self.interval == 0 || self.sample_every == 0 {
             return Err(GmlgError::Value(
                 "interval and sampling must be at least 1".into(),

@@ -13,6 +13,21 @@ pub const GEOM: u8 = SOLID | SINK;
 /// Largest lattice accepted (nodes), so a typo cannot ask for all memory.
 pub const MAX_NODES: usize = 1 << 30;
 
+/// Bytes of memory per node a run needs (state, double buffer, bulk values, active-region copy).
+pub const BYTES_PER_NODE: f64 = 7.0;
+
+/// Refuse an experiment box too large for memory before any work, saying how much it would need.
+pub fn check_box_memory(what: &str, width: usize, height: usize) -> Result<(), GmlgError> {
+    let nodes = width as f64 * height as f64;
+    if nodes > 2e8 {
+        return Err(GmlgError::Size(format!(
+            "{what} would hold {nodes:.2e} nodes and need about {:.1} GiB",
+            nodes * BYTES_PER_NODE / (1u64 << 30) as f64
+        )));
+    }
+    Ok(())
+}
+
 /// Columns per tile. Fixed (not derived from the thread count) so that the random streams,
 /// which are per tile, make a run independent of the number of threads.
 pub const TILE_COLS: usize = 16;
@@ -86,7 +101,7 @@ impl World {
             .ok_or_else(|| {
                 GmlgError::Size(format!(
                     "{width}×{height} nodes would need {:.1} GiB; the limit is {} nodes",
-                    (width as f64 * height as f64 * 5.0) / (1u64 << 30) as f64,
+                    (width as f64 * height as f64 * BYTES_PER_NODE) / (1u64 << 30) as f64,
                     MAX_NODES
                 ))
             })?;
