@@ -19,11 +19,19 @@ pub struct Experiment {
 }
 
 /// The experiments, at quick or full (paper-like) statistics.
-pub fn experiments(full: bool, rules_dir: Option<PathBuf>, seed: u64) -> Vec<Experiment> {
+pub fn experiments(
+    full: bool,
+    rules_dir: Option<PathBuf>,
+    seed: u64,
+    p_k: f64,
+    p_g: f64,
+) -> Vec<Experiment> {
     let pile = |sizes: Vec<usize>, p_mu: Vec<f64>, runs: u32, grains: u64| {
         let mut s = PlanSpec::pile(sizes, p_mu, runs, grains);
         s.rules_dir = rules_dir.clone();
         s.master_seed = seed;
+        s.p_k = p_k;
+        s.p_g = p_g;
         s
     };
     let mut silo = pile(

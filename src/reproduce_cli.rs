@@ -37,6 +37,12 @@ pub(crate) struct ReproduceArgs {
     /// Master seed of the sweeps.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Restitution p_k of every run.
+    #[arg(long = "pk", default_value_t = 0.5)]
+    p_k: f64,
+    /// Gravity p_g of every run (the paper does not give it; see docs/CALIBRATION.md).
+    #[arg(long = "pg", default_value_t = 0.1)]
+    p_g: f64,
 }
 
 pub(crate) fn run(a: ReproduceArgs) -> Result<()> {
@@ -50,12 +56,19 @@ pub(crate) fn run(a: ReproduceArgs) -> Result<()> {
         .unwrap_or_else(|e| usage(format!("--out {}: {e}", a.out.display())));
     let t0 = Instant::now();
     let full = a.full;
-    let exps = experiments(full, a.rules.clone(), a.seed);
+    for (flag, v) in [("--pk", a.p_k), ("--pg", a.p_g)] {
+        if !(0.0..=1.0).contains(&v) {
+            usage(format!("{flag} {v}: a probability must lie in [0, 1]"));
+        }
+    }
+    let exps = experiments(full, a.rules.clone(), a.seed, a.p_k, a.p_g);
     let mut commands = vec![format!(
-        "gmlg reproduce {} --out {} --jobs {}{}",
+        "gmlg reproduce {} --out {} --jobs {} --pk {} --pg {}{}",
         if full { "--full" } else { "--quick" },
         a.out.display(),
         a.jobs,
+        a.p_k,
+        a.p_g,
         a.rules
             .as_ref()
             .map_or(String::new(), |r| format!(" --rules {}", r.display()))
