@@ -467,6 +467,7 @@ pub fn write_report(
     commands: &[String],
     seconds: f64,
     full: bool,
+    failed: &[String],
 ) -> Result<PathBuf, GmlgError> {
     let mut s = String::new();
     let _ = writeln!(
@@ -513,6 +514,16 @@ pub fn write_report(
             "| {} | {} | {} | {} | **{}** |",
             r.id, r.result, r.paper, r.measured, r.verdict
         );
+    }
+    if !failed.is_empty() {
+        let _ = writeln!(
+            s,
+            "\n**{} run(s) failed and are left out of the analysis:**\n",
+            failed.len()
+        );
+        for f in failed {
+            let _ = writeln!(s, "- {f}");
+        }
     }
     let _ = writeln!(s, "\nNotes:");
     for r in v {

@@ -74,6 +74,7 @@ pub(crate) fn run(a: ReproduceArgs) -> Result<()> {
             .map_or(String::new(), |r| format!(" --rules {}", r.display()))
     )];
     let mut merged = Vec::new();
+    let mut failed = Vec::new();
     for e in &exps {
         let sw = sweep_of(&a.out, e)?;
         let pending: Vec<usize> = (0..sw.tasks.len()).collect();
@@ -88,6 +89,11 @@ pub(crate) fn run(a: ReproduceArgs) -> Result<()> {
         if !rep.failed.is_empty() {
             for (n, m) in &rep.failed {
                 eprintln!("{}: task {n} failed: {m}", e.name);
+                failed.push(format!(
+                    "{} task {n} ({}): {m}",
+                    e.name,
+                    sw.tasks[*n].describe()
+                ));
             }
         }
         sw.merge(!rep.failed.is_empty())?;
@@ -124,7 +130,14 @@ pub(crate) fn run(a: ReproduceArgs) -> Result<()> {
         eprintln!("warning: gmlg analyze exited with {st}; the report has no plots");
     }
     let v = verdicts(&a.out)?;
-    let p = write_report(&a.out, &v, &commands, t0.elapsed().as_secs_f64(), full)?;
+    let p = write_report(
+        &a.out,
+        &v,
+        &commands,
+        t0.elapsed().as_secs_f64(),
+        full,
+        &failed,
+    )?;
     std::fs::write(
         a.out.join("verdicts.json"),
         serde_json::to_string_pretty(&v)?,
