@@ -585,20 +585,14 @@ fn silo(a: SiloArgs) -> Result<()> {
     let (w, samples) = pool(Some(a.threads))
         .install(|| gmlg::silo::run_silo(&cfg, &rules, &|g| b.set_position(g)))?;
     b.finish_and_clear();
-    let mut csv = String::from("grain,update,angle_deg\n");
-    for s in &samples {
-        csv.push_str(&format!("{},{},{:.4}\n", s.grain, s.update, s.angle));
-    }
-    std::fs::write(a.out.join("slope.csv"), csv)?;
-    let ang = gmlg::silo::angles(&samples);
-    let j = serde_json::json!({
-        "gmlg_version": gmlg::VERSION, "rules_hash": format!("{:016x}", rules.set.rules_hash()),
-        "width": a.width, "grains": a.grains, "interval": a.interval, "seed": a.seed,
-        "params": rules.params, "samples": samples.len(), "wall_seconds": t.elapsed().as_secs_f64(),
-        "angles": ang,
-    });
-    std::fs::write(a.out.join("angle.json"), serde_json::to_string_pretty(&j)?)?;
-    gmlg::render::write_png(&gmlg::render::render(&w, 8), &a.out.join("silo.png"))?;
+    let ang = gmlg::silo::write_outputs(
+        &a.out,
+        &cfg,
+        &rules,
+        &w,
+        &samples,
+        t.elapsed().as_secs_f64(),
+    )?;
     match ang {
         Some(g) => println!(
             "silo W={} p_mu={}: angle of repose {:.1} ± {:.1}°, marginal stability {:.1} ± {:.1}° ({} samples) -> {}",

@@ -177,3 +177,41 @@ pub fn run_silo(
     }
     Ok((w, samples))
 }
+
+/// Write a silo run's outputs into `dir`: `slope.csv`, `angle.json` (parameters, rules hash,
+/// wall time and the angles) and `silo.png`. Returns the angles (None: too few samples).
+pub fn write_outputs(
+    dir: &std::path::Path,
+    cfg: &SiloConfig,
+    rules: &Rules,
+    world: &World,
+    samples: &[SlopeSample],
+    wall_seconds: f64,
+) -> Result<Option<Angles>, GmlgError> {
+    let io = |name: &str| {
+        let p = dir.join(name);
+        move |e: std::io::Error| GmlgError::Io {
+            context: format!("writing {}", p.display()),
+            source: e,
+        }
+    };
+    let mut csv = String::from("grain,update,angle_deg\n");
+    for s in samples {
+        csv.push_str(&format!("{},{},{:.4}\n", s.grain, s.update, s.angle));
+    }
+    std::fs::write(dir.join("slope.csv"), csv).map_err(io("slope.csv"))?;
+    let ang = angles(samples);
+    let j = serde_json::json!({
+        "gmlg_version": crate::VERSION, "rules_hash": format!("{:016x}", rules.set.rules_hash()),
+        "width": cfg.width, "grains": cfg.grains, "interval": cfg.interval, "seed": cfg.seed,
+        "params": rules.params, "samples": samples.len(), "wall_seconds": wall_seconds,
+        "angles": ang,
+    });
+    std::fs::write(
+        dir.join("angle.json"),
+        serde_json::to_string_pretty(&j).expect("json"),
+    )
+    .map_err(io("angle.json"))?;
+    crate::render::write_png(&crate::render::render(world, 8), &dir.join("silo.png"))?;
+    Ok(ang)
+}

@@ -1034,31 +1034,19 @@ impl Sweep {
                     run_pile(&opts, &rules, None, &stop, &progress)
                 })?;
             }
-            Task::Silo(t) => {
+            Task::Silo(_) => {
                 let cfg = task.silo_config().expect("silo");
                 let t0 = Instant::now();
                 let (w, samples) =
                     pool.install(|| crate::silo::run_silo(&cfg, &rules, &|_| on_grain()))?;
-                let mut csv = String::from("grain,update,angle_deg\n");
-                for s in &samples {
-                    csv.push_str(&format!("{},{},{:.4}\n", s.grain, s.update, s.angle));
-                }
-                let wr = |name: &str, bytes: &[u8]| {
-                    std::fs::write(out.join(name), bytes).map_err(|e| io_err(name, e))
-                };
-                wr("slope.csv", csv.as_bytes())?;
-                let j = serde_json::json!({
-                    "gmlg_version": crate::VERSION, "rules_hash": rh,
-                    "width": t.width, "grains": t.grains, "interval": t.interval, "seed": t.seed,
-                    "params": rules.params, "samples": samples.len(),
-                    "wall_seconds": t0.elapsed().as_secs_f64(),
-                    "angles": crate::silo::angles(&samples),
-                });
-                wr(
-                    "angle.json",
-                    serde_json::to_string_pretty(&j).expect("json").as_bytes(),
+                crate::silo::write_outputs(
+                    out,
+                    &cfg,
+                    &rules,
+                    &w,
+                    &samples,
+                    t0.elapsed().as_secs_f64(),
                 )?;
-                crate::render::write_png(&crate::render::render(&w, 8), &out.join("silo.png"))?;
             }
         }
         Ok(())
