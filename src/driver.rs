@@ -109,6 +109,26 @@ pub fn run_pile(
     stop: &AtomicBool,
     progress: Progress,
 ) -> Result<RunSummary, GmlgError> {
+    run_pile_observed(
+        opts,
+        rules,
+        resume,
+        stop,
+        progress,
+        &mut crate::record::NoObserver,
+    )
+}
+
+/// [`run_pile`], reporting the measured grains (numbered as in `grains.csv`) to `obs`; the
+/// warm-up is not reported.
+pub fn run_pile_observed(
+    opts: &RunOptions,
+    rules: &Rules,
+    resume: Option<Checkpoint>,
+    stop: &AtomicBool,
+    progress: Progress,
+    obs: &mut dyn crate::record::Observer,
+) -> Result<RunSummary, GmlgError> {
     let t0 = Instant::now();
     let csv_path = opts.out.join("grains.csv");
     let ckpt_path = opts.out.join("checkpoint.json");
@@ -192,7 +212,11 @@ pub fn run_pile(
             break;
         }
         let u_before = pile.world.update;
-        let rec = pile.drop_grain(rules)?;
+        let rec = if st.warming {
+            pile.drop_grain(rules)?
+        } else {
+            pile.drop_grain_observed(rules, st.measured, obs)?
+        };
         grains_this_session += 1;
         if st.warming {
             st.warmup_grains += 1;

@@ -12,6 +12,9 @@ pub enum GmlgError {
     Value(String),
     #[error("rule set is invalid:\n{}", .0.iter().map(|e| e.with_caret()).collect::<Vec<_>>().join("\n"))]
     Rules(Vec<RuleError>),
+    /// A recording that cannot be read or replayed.
+    #[error("{path}: {msg}")]
+    Recording { path: String, msg: String },
     #[error("{context}: {source}")]
     Io {
         context: String,

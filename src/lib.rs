@@ -11,6 +11,7 @@ pub mod driver;
 pub mod error;
 pub mod gates;
 pub mod pile;
+pub mod record;
 pub mod render;
 pub mod reproduce;
 pub mod rng;

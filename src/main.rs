@@ -7,6 +7,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 mod analyze_cli;
+mod record_cli;
 mod reproduce_cli;
 mod rules_cli;
 mod sweep_cli;
@@ -50,6 +51,8 @@ enum Cmd {
     Sweep(sweep_cli::SweepCmd),
     /// Analyse pile, silo and merged sweep outputs: densities, fits, spectra, the paper's figures.
     Analyze(analyze_cli::AnalyzeArgs),
+    /// Read a recording (`--record FILE.mcap`): summary, exact replay check, PNG frames, Rerun.
+    Replay(record_cli::ReplayArgs),
 }
 
 #[derive(Args, Clone)]
@@ -123,6 +126,8 @@ struct GasArgs {
     profile: bool,
     #[command(flatten)]
     params: ParamArgs,
+    #[command(flatten)]
+    rec: record_cli::RecordArgs,
 }
 
 #[derive(Args)]
@@ -174,6 +179,8 @@ struct PileArgs {
     quiet: bool,
     #[command(flatten)]
     params: ParamArgs,
+    #[command(flatten)]
+    rec: record_cli::RecordArgs,
 }
 
 #[derive(Args)]
@@ -203,6 +210,8 @@ struct SiloArgs {
     quiet: bool,
     #[command(flatten)]
     params: ParamArgs,
+    #[command(flatten)]
+    rec: record_cli::RecordArgs,
 }
 
 #[derive(Args)]
@@ -334,14 +343,46 @@ fn gas(a: GasArgs) -> Result<()> {
     let threads = a
         .threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    if let Err(m) = a.rec.selection("gas") {
+        usage(m);
+    }
+    let mut rec = a.rec.recorder(
+        "gas",
+        &rules,
+        a.params.rules.as_deref(),
+        a.seed,
+        &w,
+        serde_json::json!({"width": a.width, "height": a.height, "periodic": a.periodic,
+            "density": a.density, "rest_density": a.rest_density, "steps": a.steps}),
+    )?;
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    if rec.is_some() {
+        // Ctrl-C ends a recorded run cleanly: the file is closed and stays readable.
+        let s = stop.clone();
+        let _ = ctrlc::set_handler(move || s.store(true, std::sync::atomic::Ordering::Relaxed));
+    }
     let p = pool(Some(threads));
     let t = Instant::now();
     p.install(|| {
+        use gmlg::record::Observer;
         for _ in 0..a.steps {
-            gmlg::step(&mut w, &rules, a.seed);
+            match &mut rec {
+                Some(r) => {
+                    if stop.load(std::sync::atomic::Ordering::Relaxed) {
+                        break;
+                    }
+                    r.before_step(&w);
+                    let st = gmlg::step(&mut w, &rules, a.seed);
+                    r.after_step(&w, &st);
+                }
+                None => {
+                    gmlg::step(&mut w, &rules, a.seed);
+                }
+            }
         }
     });
     let secs = t.elapsed().as_secs_f64();
+    record_cli::finish(rec, a.json)?;
     let after = w.totals();
     let hash = w.state_hash();
     let msups = (a.width * a.height) as f64 * a.steps as f64 / secs.max(1e-12) / 1e6;
@@ -408,7 +449,7 @@ fn gas(a: GasArgs) -> Result<()> {
     Ok(())
 }
 
-fn bar(total: u64, quiet: bool, unit: &str) -> indicatif::ProgressBar {
+pub(crate) fn bar(total: u64, quiet: bool, unit: &str) -> indicatif::ProgressBar {
     if quiet {
         return indicatif::ProgressBar::hidden();
     }
@@ -530,8 +571,24 @@ fn pile(a: PileArgs) -> Result<()> {
             b.set_position(done);
         }
     };
+    if let Err(m) = a.rec.selection("pile") {
+        usage(m);
+    }
+    let box_world = gmlg::pile::Pile::new(opts.cfg.clone())?.world;
+    let mut rec = a.rec.recorder(
+        "pile",
+        &rules,
+        opts.rules_dir.as_deref(),
+        opts.cfg.seed,
+        &box_world,
+        serde_json::to_value(&opts.cfg)?,
+    )?;
     let p = pool(Some(opts.threads));
-    let summary = p.install(|| run_pile(&opts, &rules, resume, &stop, &progress));
+    let summary = p.install(|| match &mut rec {
+        Some(r) => run_pile_observed(&opts, &rules, resume, &stop, &progress, r),
+        None => run_pile(&opts, &rules, resume, &stop, &progress),
+    });
+    record_cli::finish(rec, a.quiet)?;
     if let Some(b) = meas.lock().expect("bar").as_ref() {
         b.finish();
     }
@@ -582,9 +639,28 @@ fn silo(a: SiloArgs) -> Result<()> {
     let b = bar(a.grains, a.quiet, "grains");
     b.set_prefix(format!("silo W={}", a.width));
     let t = Instant::now();
-    let (w, samples) = pool(Some(a.threads))
-        .install(|| gmlg::silo::run_silo(&cfg, &rules, &|g| b.set_position(g)))?;
+    if let Err(m) = a.rec.selection("silo") {
+        usage(m);
+    }
+    let mut rec = a.rec.recorder(
+        "silo",
+        &rules,
+        a.params.rules.as_deref(),
+        a.seed,
+        &gmlg::silo::silo_world(&cfg)?,
+        serde_json::to_value(&cfg)?,
+    )?;
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    if rec.is_some() {
+        let s = stop.clone();
+        let _ = ctrlc::set_handler(move || s.store(true, std::sync::atomic::Ordering::Relaxed));
+    }
+    let (w, samples) = pool(Some(a.threads)).install(|| match &mut rec {
+        Some(r) => gmlg::silo::run_silo_observed(&cfg, &rules, &|g| b.set_position(g), &stop, r),
+        None => gmlg::silo::run_silo(&cfg, &rules, &|g| b.set_position(g)),
+    })?;
     b.finish_and_clear();
+    record_cli::finish(rec, a.quiet)?;
     let ang = gmlg::silo::write_outputs(
         &a.out,
         &cfg,
@@ -738,6 +814,7 @@ fn main() -> Result<()> {
         Cmd::Rules(c) => rules_cli::run(c),
         Cmd::Sweep(c) => sweep_cli::run(c),
         Cmd::Analyze(a) => analyze_cli::run(a),
+        Cmd::Replay(a) => record_cli::run_replay(a),
     }
 }
 

@@ -185,6 +185,18 @@ impl Pile {
 
     /// Drop one grain and run until activity ceases or the cap is hit.
     pub fn drop_grain(&mut self, rules: &Rules) -> Result<GrainRecord, GmlgError> {
+        let g = self.grains;
+        self.drop_grain_observed(rules, g, &mut crate::record::NoObserver)
+    }
+
+    /// [`Pile::drop_grain`], reporting to `obs`; `label` is the grain's number in the
+    /// observer's eyes and in the returned record (the driver numbers measured grains from 0).
+    pub fn drop_grain_observed(
+        &mut self,
+        rules: &Rules,
+        label: u64,
+        obs: &mut dyn crate::record::Observer,
+    ) -> Result<GrainRecord, GmlgError> {
         let top = self.surface_row(DROP_COLUMN);
         let j = top + self.cfg.drop_height;
         if j + 3 >= self.world.height {
@@ -197,14 +209,18 @@ impl Pile {
         let u0 = potential(&self.world);
         let out0 = (self.world.outflow, self.world.outflow_potential);
         let level = self.world.level(DROP_COLUMN, j);
+        obs.grain_start(label, true);
         self.world
             .set_state(DROP_COLUMN, j, NodeState::new(1 << 3, 0));
+        obs.injected(&self.world, DROP_COLUMN, j);
         self.grains += 1;
         let mut lifetime = 0;
         let mut peak = 1;
         let mut capped = false;
         loop {
+            obs.before_step(&self.world);
             let st = step(&mut self.world, rules, self.cfg.seed);
+            obs.after_step(&self.world, &st);
             lifetime += 1;
             peak = peak.max(st.movers);
             if st.movers == 0 && st.fluid == 0 && st.loose == 0 {
@@ -221,8 +237,8 @@ impl Pile {
         let outflow = self.world.outflow - out0.0;
         let u_out = self.world.outflow_potential - out0.1;
         debug_assert_eq!(mass + outflow, mass0 + 1);
-        Ok(GrainRecord {
-            grain: self.grains - 1,
+        let rec = GrainRecord {
+            grain: label,
             mass,
             lifetime,
             outflow,
@@ -230,7 +246,9 @@ impl Pile {
             potential: u1,
             peak_movers: peak,
             capped,
-        })
+        };
+        obs.grain_end(&self.world, &rec);
+        Ok(rec)
     }
 
     /// Surface profile: for each support column, the physical height of its highest rest

@@ -145,6 +145,19 @@ pub fn run_silo(
     rules: &Rules,
     progress: &dyn Fn(u64),
 ) -> Result<(World, Vec<SlopeSample>), GmlgError> {
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    run_silo_observed(cfg, rules, progress, &stop, &mut crate::record::NoObserver)
+}
+
+/// [`run_silo`], reporting to `obs` and stopping early (after a whole grain's interval) when
+/// `stop` is set.
+pub fn run_silo_observed(
+    cfg: &SiloConfig,
+    rules: &Rules,
+    progress: &dyn Fn(u64),
+    stop: &std::sync::atomic::AtomicBool,
+    obs: &mut dyn crate::record::Observer,
+) -> Result<(World, Vec<SlopeSample>), GmlgError> {
     let mut w = silo_world(cfg)?;
     let col = 2;
     let mut samples = Vec::new();
@@ -157,11 +170,18 @@ pub fn run_silo(
         if j + 3 >= w.height {
             break; // the silo is full
         }
+        if stop.load(std::sync::atomic::Ordering::Relaxed) {
+            break;
+        }
+        obs.grain_start(g, false);
         if w.state(col, j).mass() == 0 {
             w.set_state(col, j, NodeState::new(1 << 3, 0));
+            obs.injected(&w, col, j);
         }
         for _ in 0..cfg.interval {
-            step(&mut w, rules, cfg.seed);
+            obs.before_step(&w);
+            let st = step(&mut w, rules, cfg.seed);
+            obs.after_step(&w, &st);
         }
         if (g + 1) % cfg.sample_every == 0 {
             let prof = surface_profile(&w, 3, cfg.width - 2);

@@ -28,6 +28,17 @@ pub fn check_box_memory(what: &str, width: usize, height: usize) -> Result<(), G
     Ok(())
 }
 
+/// The hash of [`World::state_hash`] from the parts of a state.
+pub fn state_hash(width: usize, height: usize, node: &[u8], hb: &[u8], outflow: u64) -> u64 {
+    let mut h =
+        crate::ruleset::tables::fnv1a(&[width.to_le_bytes(), height.to_le_bytes()].concat());
+    for (a, b) in node.chunks(4096).zip(hb.chunks(4096)) {
+        h = crate::rng::splitmix(h ^ crate::ruleset::tables::fnv1a(a));
+        h = crate::rng::splitmix(h ^ crate::ruleset::tables::fnv1a(b));
+    }
+    crate::rng::splitmix(h ^ outflow)
+}
+
 /// Columns per tile. Fixed (not derived from the thread count) so that the random streams,
 /// which are per tile, make a run independent of the number of threads.
 pub const TILE_COLS: usize = 16;
@@ -253,14 +264,44 @@ impl World {
 
     /// A 64-bit hash of the full state (node and half-bond bytes, dimensions, counters).
     pub fn state_hash(&self) -> u64 {
-        let mut h = crate::ruleset::tables::fnv1a(
-            &[self.width.to_le_bytes(), self.height.to_le_bytes()].concat(),
-        );
-        for (a, b) in self.node.chunks(4096).zip(self.hb.chunks(4096)) {
-            h = crate::rng::splitmix(h ^ crate::ruleset::tables::fnv1a(a));
-            h = crate::rng::splitmix(h ^ crate::ruleset::tables::fnv1a(b));
+        state_hash(self.width, self.height, &self.node, &self.hb, self.outflow)
+    }
+
+    /// A lattice from recorded bytes (a checkpoint, a recording's state frame): checks the
+    /// sizes and that geometry nodes hold no particles, and rebuilds the sink list.
+    pub fn from_state(
+        width: usize,
+        height: usize,
+        periodic: bool,
+        node: Vec<u8>,
+        hb: Vec<u8>,
+    ) -> Result<World, GmlgError> {
+        let mut w = World::new(width, height, periodic)?;
+        if node.len() != w.node.len() || hb.len() != w.hb.len() {
+            return Err(GmlgError::Value(format!(
+                "{width}×{height} needs {} node and half-bond bytes, got {} and {}",
+                w.node.len(),
+                node.len(),
+                hb.len()
+            )));
         }
-        crate::rng::splitmix(h ^ self.outflow)
+        for (k, (&n, &h)) in node.iter().zip(&hb).enumerate() {
+            let geom = h & GEOM;
+            if geom == GEOM || (geom != 0 && (n != 0 || h & 0x3f != 0)) {
+                return Err(GmlgError::Value(format!(
+                    "node ({}, {}): geometry byte {h:#04x} with node byte {n:#04x} is not a valid state",
+                    k / height,
+                    k % height
+                )));
+            }
+            if h & SINK != 0 {
+                w.sinks.push(k);
+            }
+        }
+        w.node = node;
+        w.hb = hb;
+        w.all_dirty = true;
+        Ok(w)
     }
 
     /// Fill every fluid node at random: each of the seven node slots (six movers, centre) is

@@ -1,0 +1,564 @@
+//! Recording runs: MCAP (Foxglove-readable), Rerun `.rrd` and PNG frames, with a selection
+//! (grain range, minimum avalanche lifetime, frame cadence) so that files stay small, and the
+//! versioned messages that `gmlg replay` reads back. The message schema is in
+//! `docs/RECORDING.md`.
+//!
+//! The experiment drivers report to an [`Observer`]; a [`Recorder`] is the observer that
+//! selects what to keep and hands it to its [`Sink`]s.
+
+pub mod mcap_out;
+pub mod png_out;
+pub mod replay;
+#[cfg(feature = "rerun")]
+pub mod rrd_out;
+
+use crate::error::GmlgError;
+use crate::pile::GrainRecord;
+use crate::rules::{Params, Rules};
+use crate::step::StepStats;
+use crate::world::{GEOM, SINK, SOLID, World};
+
+/// Version of our message schema (state, metrics, events, metadata). A reader accepts every
+/// version up to its own.
+pub const SCHEMA_VERSION: u32 = 1;
+
+/// Magic string of the metadata record.
+pub const MAGIC: &str = "gmlg-recording";
+
+/// What the experiment drivers report while they run. Every method has a no-op default.
+pub trait Observer {
+    /// A new grain starts (called before it is injected). `key`: its avalanche is a unit of
+    /// its own (the pile) rather than overlapping others (the silo's steady pouring).
+    fn grain_start(&mut self, _grain: u64, _key: bool) {}
+    /// A particle configuration was put on node (i, j) outside the update rules.
+    fn injected(&mut self, _w: &World, _i: usize, _j: usize) {}
+    /// The world is about to be updated.
+    fn before_step(&mut self, _w: &World) {}
+    /// The world was updated.
+    fn after_step(&mut self, _w: &World, _st: &StepStats) {}
+    /// The grain's avalanche ended.
+    fn grain_end(&mut self, _w: &World, _rec: &GrainRecord) {}
+}
+
+/// The observer that ignores everything.
+pub struct NoObserver;
+impl Observer for NoObserver {}
+
+/// A copy of the lattice state: enough to continue a run exactly.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Snapshot {
+    pub width: usize,
+    pub height: usize,
+    pub periodic: bool,
+    pub update: u64,
+    pub outflow: u64,
+    pub outflow_potential: u64,
+    pub node: Vec<u8>,
+    pub hb: Vec<u8>,
+}
+
+impl Snapshot {
+    pub fn of(w: &World) -> Snapshot {
+        Snapshot {
+            width: w.width,
+            height: w.height,
+            periodic: w.periodic,
+            update: w.update,
+            outflow: w.outflow,
+            outflow_potential: w.outflow_potential,
+            node: w.node.clone(),
+            hb: w.hb.clone(),
+        }
+    }
+    /// The same hash as [`World::state_hash`] of the world this is a copy of.
+    pub fn hash(&self) -> u64 {
+        crate::world::state_hash(self.width, self.height, &self.node, &self.hb, self.outflow)
+    }
+    /// A world in this state (validated).
+    pub fn to_world(&self, active_region: bool) -> Result<World, GmlgError> {
+        let mut w = World::from_state(
+            self.width,
+            self.height,
+            self.periodic,
+            self.node.clone(),
+            self.hb.clone(),
+        )?;
+        w.update = self.update;
+        w.outflow = self.outflow;
+        w.outflow_potential = self.outflow_potential;
+        w.active_region = active_region;
+        Ok(w)
+    }
+}
+
+/// Content classes of a node, for colouring (the Rerun annotation context).
+pub mod class {
+    pub const EMPTY: u8 = 0;
+    /// Rest particles that are not bulk (loose or perched).
+    pub const REST: u8 = 1;
+    /// Holds movers.
+    pub const MOVING: u8 = 2;
+    /// Rest particles with bulk support.
+    pub const BULK: u8 = 3;
+    /// Fluidized during the last update.
+    pub const FLUIDIZED: u8 = 4;
+    pub const SOLID: u8 = 5;
+    pub const SINK: u8 = 6;
+    /// (class, label, RGB) for the annotation context and legends.
+    pub const ALL: [(u8, &str, [u8; 3]); 6] = [
+        (REST, "rest (not bulk)", [230, 160, 40]),
+        (MOVING, "moving", [220, 40, 40]),
+        (BULK, "bulk", [110, 70, 20]),
+        (FLUIDIZED, "fluidized", [40, 120, 230]),
+        (SOLID, "wall", [120, 120, 120]),
+        (SINK, "sink (rim)", [170, 210, 255]),
+    ];
+}
+
+/// Classify every node (see [`class`]); `bulk` are support values from the support sweep.
+pub fn classify(w: &World, bulk: &[u8]) -> Vec<u8> {
+    use crate::ruleset::lattice::{CENTRE, FLUID, MOVERS};
+    (0..w.node.len())
+        .map(|k| {
+            let (n, h) = (w.node[k], w.hb[k]);
+            if h & SOLID != 0 {
+                class::SOLID
+            } else if h & SINK != 0 {
+                class::SINK
+            } else if n & FLUID != 0 {
+                class::FLUIDIZED
+            } else if n & MOVERS != 0 {
+                class::MOVING
+            } else if n & CENTRE != 0 || h & 0x3f != 0 {
+                if bulk.get(k).copied() == Some(1) {
+                    class::BULK
+                } else {
+                    class::REST
+                }
+            } else {
+                class::EMPTY
+            }
+        })
+        .collect()
+}
+
+/// One recorded lattice frame.
+#[derive(Clone, Debug)]
+pub struct Frame {
+    pub snap: Snapshot,
+    pub grain: Option<u64>,
+    /// The first frame of a recorded stretch (replay starts here).
+    pub key: bool,
+    /// Node classes, when a sink asked for them.
+    pub classes: Option<Vec<u8>>,
+}
+
+/// Per-update measurements (the metrics channel).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Metrics {
+    pub update: u64,
+    pub grain: Option<u64>,
+    /// Particles on the lattice.
+    pub mass: u64,
+    /// Moving particles; each has unit speed, so this is also the kinetic energy in units of
+    /// m·c²/2.
+    pub movers: u64,
+    pub kinetic: u64,
+    /// Potential energy in units of m·g·(half a row): Σ particles × level 2j + (i mod 2).
+    pub potential: u64,
+    pub fluidized: u64,
+    /// Nodes with rest particles that are not bulk.
+    pub loose: u64,
+    /// Particles that left through sinks in this update, and since the start of the run.
+    pub outflow_step: u64,
+    pub outflow: u64,
+    /// [`World::state_hash`] after the update, hexadecimal.
+    pub hash: String,
+}
+
+impl Metrics {
+    pub fn of(w: &World, st: &StepStats, grain: Option<u64>) -> Metrics {
+        let t = w.totals();
+        Metrics {
+            update: w.update,
+            grain,
+            mass: t.mass,
+            movers: st.movers,
+            kinetic: t.kinetic,
+            potential: t.potential,
+            fluidized: st.fluid,
+            loose: st.loose,
+            outflow_step: st.outflow,
+            outflow: w.outflow,
+            hash: format!("{:016x}", w.state_hash()),
+        }
+    }
+}
+
+/// Things that happen (the events channel).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Event {
+    /// A grain was put on node (i, j) (before update `update`): its node and half-bond bytes.
+    GrainInjected {
+        update: u64,
+        grain: Option<u64>,
+        i: usize,
+        j: usize,
+        node: u8,
+        hb: u8,
+    },
+    /// The avalanche of a grain ended (a row of `grains.csv`).
+    AvalancheEnded {
+        update: u64,
+        grain: u64,
+        lifetime: u64,
+        outflow: u64,
+        dissipated: i64,
+        mass: u64,
+        capped: bool,
+    },
+}
+
+impl Event {
+    pub fn update(&self) -> u64 {
+        match self {
+            Event::GrainInjected { update, .. } | Event::AvalancheEnded { update, .. } => *update,
+        }
+    }
+    pub fn grain(&self) -> Option<u64> {
+        match self {
+            Event::GrainInjected { grain, .. } => *grain,
+            Event::AvalancheEnded { grain, .. } => Some(*grain),
+        }
+    }
+    /// One line for a text log.
+    pub fn text(&self) -> String {
+        match self {
+            Event::GrainInjected { grain, i, j, .. } => match grain {
+                Some(g) => format!("grain {g} injected at node ({i}, {j})"),
+                None => format!("particles injected at node ({i}, {j})"),
+            },
+            Event::AvalancheEnded {
+                grain,
+                lifetime,
+                outflow,
+                dissipated,
+                capped,
+                ..
+            } => format!(
+                "grain {grain}: avalanche ended, T = {lifetime}, M = {outflow}, dissipated {dissipated}{}",
+                if *capped { " (capped)" } else { "" }
+            ),
+        }
+    }
+}
+
+/// Which grains and updates to keep.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Selection {
+    /// Grains A..B (A included, B excluded), in the numbering of `grains.csv`.
+    pub grains: Option<(u64, u64)>,
+    /// Keep only avalanches at least this long (buffered from their start).
+    pub min_lifetime: Option<u64>,
+    /// A state frame every this many updates (plus the first of each recorded stretch).
+    pub every: u64,
+}
+
+impl Default for Selection {
+    fn default() -> Self {
+        Selection {
+            grains: None,
+            min_lifetime: None,
+            every: 1,
+        }
+    }
+}
+
+impl Selection {
+    /// Parse `A..B`, `A..` or `N` (one grain).
+    pub fn parse_grains(s: &str) -> Result<(u64, u64), String> {
+        let bad = || {
+            format!("--record-grains {s}: expected A..B (grains A to B-1 of grains.csv), A.. or N")
+        };
+        let num = |t: &str| t.trim().parse::<u64>().map_err(|_| bad());
+        let (a, b) = match s.split_once("..") {
+            Some((a, b)) if b.trim().is_empty() => (num(a)?, u64::MAX),
+            Some((a, b)) => (num(a)?, num(b)?),
+            None => {
+                let n = num(s)?;
+                (n, n + 1)
+            }
+        };
+        if b <= a {
+            return Err(format!(
+                "--record-grains {s}: the range is empty (B must exceed A)"
+            ));
+        }
+        Ok((a, b))
+    }
+    pub fn wants_grain(&self, g: u64) -> bool {
+        self.grains.is_none_or(|(a, b)| (a..b).contains(&g))
+    }
+}
+
+/// Everything a recording says about the run that made it (the metadata record).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Meta {
+    pub magic: String,
+    pub schema_version: u32,
+    pub gmlg_version: String,
+    pub generator: String,
+    /// `gas`, `pile` or `silo`.
+    pub experiment: String,
+    pub rules_hash: String,
+    pub rules_dir: Option<String>,
+    pub params: Params,
+    pub seed: u64,
+    pub width: usize,
+    pub height: usize,
+    pub periodic: bool,
+    /// Whether the run used active-region updating (results are identical either way).
+    pub active_region: bool,
+    pub selection: Selection,
+    /// The experiment's configuration (PileConfig, SiloConfig, gas options).
+    pub config: serde_json::Value,
+    /// The command line.
+    pub command: Vec<String>,
+}
+
+impl Meta {
+    pub fn new(
+        experiment: &str,
+        rules: &Rules,
+        rules_dir: Option<&std::path::Path>,
+        seed: u64,
+        w: &World,
+        selection: Selection,
+        config: serde_json::Value,
+    ) -> Meta {
+        Meta {
+            magic: MAGIC.into(),
+            schema_version: SCHEMA_VERSION,
+            gmlg_version: crate::VERSION.into(),
+            generator: crate::builtin::generator().into(),
+            experiment: experiment.into(),
+            rules_hash: format!("{:016x}", rules.set.rules_hash()),
+            rules_dir: rules_dir.map(|p| p.display().to_string()),
+            params: rules.params,
+            seed,
+            width: w.width,
+            height: w.height,
+            periodic: w.periodic,
+            active_region: w.active_region,
+            selection,
+            config,
+            command: std::env::args().collect(),
+        }
+    }
+}
+
+/// A destination of recorded data.
+pub trait Sink: Send {
+    /// A frame every this many updates (plus key frames).
+    fn every(&self) -> u64;
+    /// Whether frames must carry node classes (costs a support sweep per frame).
+    fn wants_classes(&self) -> bool {
+        false
+    }
+    fn frame(&mut self, f: &Frame) -> Result<(), GmlgError>;
+    fn metrics(&mut self, _m: &Metrics) -> Result<(), GmlgError> {
+        Ok(())
+    }
+    fn event(&mut self, _e: &Event) -> Result<(), GmlgError> {
+        Ok(())
+    }
+    /// Close the output; returns a line for the user (file, size, counts).
+    fn finish(&mut self) -> Result<String, GmlgError>;
+}
+
+enum Item {
+    Frame(Box<Frame>),
+    Metrics(Metrics),
+    Event(Event),
+}
+
+/// Counts of what a recorder kept.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct RecordStats {
+    pub frames: u64,
+    pub metrics: u64,
+    pub events: u64,
+    pub grains_kept: u64,
+    pub grains_dropped: u64,
+}
+
+/// The observer that records: applies the [`Selection`], buffers avalanches until their
+/// lifetime is known, and feeds its sinks.
+pub struct Recorder {
+    sinks: Vec<Box<dyn Sink>>,
+    sel: Selection,
+    rules: Rules,
+    seed: u64,
+    grain: Option<u64>,
+    on: bool,
+    key_due: bool,
+    buffer: Option<Vec<Item>>,
+    error: Option<GmlgError>,
+    pub stats: RecordStats,
+}
+
+impl Recorder {
+    /// A recorder that starts recording at once (a gas; a pile or silo narrows it per grain).
+    pub fn new(sinks: Vec<Box<dyn Sink>>, sel: Selection, rules: &Rules, seed: u64) -> Recorder {
+        Recorder {
+            sinks,
+            on: sel.grains.is_none() && sel.min_lifetime.is_none(),
+            sel,
+            rules: rules.clone(),
+            seed,
+            grain: None,
+            key_due: true,
+            buffer: None,
+            error: None,
+            stats: RecordStats::default(),
+        }
+    }
+
+    fn emit(&mut self, item: Item) {
+        if let Some(b) = &mut self.buffer {
+            b.push(item);
+            return;
+        }
+        let r = match &item {
+            Item::Frame(f) => {
+                self.stats.frames += 1;
+                let u = f.snap.update;
+                self.sinks
+                    .iter_mut()
+                    .filter(|s| f.key || u.is_multiple_of(s.every()))
+                    .try_for_each(|s| s.frame(f))
+            }
+            Item::Metrics(m) => {
+                self.stats.metrics += 1;
+                self.sinks.iter_mut().try_for_each(|s| s.metrics(m))
+            }
+            Item::Event(e) => {
+                self.stats.events += 1;
+                self.sinks.iter_mut().try_for_each(|s| s.event(e))
+            }
+        };
+        if let Err(e) = r
+            && self.error.is_none()
+        {
+            self.error = Some(e);
+        }
+    }
+
+    /// Close every sink; the first error met while recording, if any, is returned here.
+    pub fn finish(mut self) -> Result<Vec<String>, GmlgError> {
+        // An avalanche still buffered (the run was interrupted) is kept: it is what the user
+        // was waiting for.
+        if let Some(b) = self.buffer.take() {
+            for it in b {
+                self.emit(it);
+            }
+        }
+        let mut lines = Vec::new();
+        for s in &mut self.sinks {
+            lines.push(s.finish()?);
+        }
+        match self.error {
+            Some(e) => Err(e),
+            None => Ok(lines),
+        }
+    }
+}
+
+impl Observer for Recorder {
+    fn grain_start(&mut self, grain: u64, key: bool) {
+        let was = self.on;
+        self.grain = Some(grain);
+        self.on = self.sel.wants_grain(grain);
+        if self.on && (key || !was) {
+            self.key_due = true;
+        }
+        if self.on && self.sel.min_lifetime.is_some() {
+            self.buffer = Some(Vec::new());
+        }
+    }
+
+    fn injected(&mut self, w: &World, i: usize, j: usize) {
+        if !self.on {
+            return;
+        }
+        let k = w.idx(i, j);
+        self.emit(Item::Event(Event::GrainInjected {
+            update: w.update,
+            grain: self.grain,
+            i,
+            j,
+            node: w.node[k],
+            hb: w.hb[k] & !GEOM,
+        }));
+    }
+
+    fn before_step(&mut self, w: &World) {
+        if !self.on {
+            return;
+        }
+        let key = std::mem::take(&mut self.key_due);
+        if !key
+            && !self
+                .sinks
+                .iter()
+                .any(|s| w.update.is_multiple_of(s.every()))
+        {
+            return;
+        }
+        let classes = self.sinks.iter().any(|s| s.wants_classes()).then(|| {
+            let (bulk, _) = crate::step::support_now(w, &self.rules, self.seed);
+            classify(w, &bulk)
+        });
+        self.emit(Item::Frame(Box::new(Frame {
+            snap: Snapshot::of(w),
+            grain: self.grain,
+            key,
+            classes,
+        })));
+    }
+
+    fn after_step(&mut self, w: &World, st: &StepStats) {
+        if self.on {
+            self.emit(Item::Metrics(Metrics::of(w, st, self.grain)));
+        }
+    }
+
+    fn grain_end(&mut self, w: &World, rec: &GrainRecord) {
+        if !self.on {
+            return;
+        }
+        self.emit(Item::Event(Event::AvalancheEnded {
+            update: w.update,
+            grain: rec.grain,
+            lifetime: rec.lifetime,
+            outflow: rec.outflow,
+            dissipated: rec.dissipated,
+            mass: rec.mass,
+            capped: rec.capped,
+        }));
+        if let Some(b) = self.buffer.take() {
+            if self.sel.min_lifetime.is_none_or(|t| rec.lifetime >= t) {
+                self.stats.grains_kept += 1;
+                for it in b {
+                    self.emit(it);
+                }
+            } else {
+                self.stats.grains_dropped += 1;
+            }
+        } else {
+            self.stats.grains_kept += 1;
+        }
+        self.on = false;
+    }
+}
