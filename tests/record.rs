@@ -121,7 +121,6 @@ fn mcap_round_trip_matches_every_simulated_state() {
     for msg in mcap::MessageStream::new(&bytes).unwrap() {
         let msg = msg.unwrap();
         *per_topic.entry(msg.channel.topic.clone()).or_default() += 1;
-        assert_eq!(msg.log_time, 0u64.max(msg.log_time));
         match msg.channel.topic.as_str() {
             TOPIC_STATE => {
                 let s: StateMsg = serde_json::from_slice(&msg.data).unwrap();
@@ -176,10 +175,13 @@ fn mcap_round_trip_matches_every_simulated_state() {
     assert_eq!(rec.grains(), (0..25).collect::<Vec<_>>());
 }
 
+/// Frames as (update, node bytes, half-bond bytes).
+type Shared = std::sync::Arc<std::sync::Mutex<Vec<(u64, Vec<u8>, Vec<u8>)>>>;
+
 /// A sink that keeps the frames it is given.
 #[derive(Default)]
 struct Keep {
-    frames: std::sync::Arc<std::sync::Mutex<Vec<(u64, Vec<u8>, Vec<u8>)>>>,
+    frames: Shared,
 }
 impl Sink for Keep {
     fn every(&self) -> u64 {
@@ -263,7 +265,7 @@ fn exact_replay_from_key_frames_reproduces_every_state() {
             grain: Some(999),
             verify: true,
         },
-        &mut vec![],
+        &mut [],
         &|_, _| {},
     )
     .unwrap_err()
@@ -307,7 +309,7 @@ fn replay_refuses_other_rules_and_parameters() {
             grain: None,
             verify: true,
         },
-        &mut vec![],
+        &mut [],
         &|_, _| {},
     )
     .unwrap_err()
@@ -523,7 +525,7 @@ fn committed_sample_recording_stays_readable() {
                     grain: None,
                     verify: true,
                 },
-                &mut vec![],
+                &mut [],
                 &|_, _| {},
             )
             .unwrap();
@@ -874,4 +876,22 @@ fn ctrl_c_leaves_a_readable_recording() {
     let (c, out, err) = gmlg(&["replay", mcap.to_str().unwrap(), "--quiet"]);
     assert_eq!(c, 0, "{err}");
     assert!(out.contains("exact replay:"), "{out}");
+}
+
+#[test]
+fn metrics_agree_with_the_world_totals() {
+    let r = rules();
+    let mut w = World::closed_box(37, 29).unwrap();
+    w.fill_random(0.3, 0.2, 11).unwrap();
+    for _ in 0..5 {
+        let st = gmlg::step(&mut w, &r, 11);
+        let m = gmlg::record::Metrics::of(&w, &st, None);
+        let t = w.totals();
+        assert_eq!(
+            (m.mass, m.kinetic, m.potential, m.fluidized),
+            (t.mass, t.kinetic, t.potential, t.fluidized)
+        );
+        assert_eq!(m.hash, format!("{:016x}", w.state_hash()));
+        assert!(m.mass > 0 && m.potential > 0 && m.kinetic > 0);
+    }
 }

@@ -178,14 +178,27 @@ pub struct Metrics {
 
 impl Metrics {
     pub fn of(w: &World, st: &StepStats, grain: Option<u64>) -> Metrics {
-        let t = w.totals();
+        // One branch-free pass per column (this runs after every recorded update).
+        let (mut mass, mut kinetic, mut potential) = (0u64, 0u64, 0u64);
+        for i in 0..w.width {
+            let col = i * w.height..(i + 1) * w.height;
+            let (mut m_col, mut lm_col) = (0u64, 0u64);
+            for (j, (&n, &h)) in w.node[col.clone()].iter().zip(&w.hb[col]).enumerate() {
+                let m = ((n & 0x7f).count_ones() + (h & 0x3f).count_ones()) as u64;
+                kinetic += (n & 0x3f).count_ones() as u64;
+                m_col += m;
+                lm_col += m * j as u64;
+            }
+            mass += m_col;
+            potential += 2 * lm_col + (i as u64 & 1) * m_col;
+        }
         Metrics {
             update: w.update,
             grain,
-            mass: t.mass,
+            mass,
             movers: st.movers,
-            kinetic: t.kinetic,
-            potential: t.potential,
+            kinetic,
+            potential,
             fluidized: st.fluid,
             loose: st.loose,
             outflow_step: st.outflow,

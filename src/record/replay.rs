@@ -397,9 +397,8 @@ impl Recording {
             let list: Vec<String> = grains.iter().take(12).map(|g| g.to_string()).collect();
             let _ = writeln!(
                 s,
-                "grains recorded: {}{}{}",
+                "grains recorded: {}: {}",
                 grains.len(),
-                if grains.len() > 0 { ": " } else { "" },
                 list.join(", ") + if grains.len() > 12 { ", …" } else { "" }
             );
         }
