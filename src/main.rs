@@ -343,9 +343,6 @@ fn gas(a: GasArgs) -> Result<()> {
     let threads = a
         .threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    if let Err(m) = a.rec.selection("gas") {
-        usage(m);
-    }
     let mut rec = a.rec.recorder(
         "gas",
         &rules,
@@ -355,12 +352,7 @@ fn gas(a: GasArgs) -> Result<()> {
         serde_json::json!({"width": a.width, "height": a.height, "periodic": a.periodic,
             "density": a.density, "rest_density": a.rest_density, "steps": a.steps}),
     )?;
-    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    if rec.is_some() {
-        // Ctrl-C ends a recorded run cleanly: the file is closed and stays readable.
-        let s = stop.clone();
-        let _ = ctrlc::set_handler(move || s.store(true, std::sync::atomic::Ordering::Relaxed));
-    }
+    let stop = record_cli::stop_on_ctrl_c(rec.is_some());
     let p = pool(Some(threads));
     let t = Instant::now();
     p.install(|| {
@@ -471,6 +463,10 @@ pub(crate) fn bar(total: u64, quiet: bool, unit: &str) -> indicatif::ProgressBar
 
 fn pile(a: PileArgs) -> Result<()> {
     use gmlg::driver::*;
+    // Recording options are checked before the output directory is touched.
+    if let Err(m) = a.rec.selection("pile") {
+        usage(m);
+    }
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     {
         let s = stop.clone();
@@ -571,9 +567,6 @@ fn pile(a: PileArgs) -> Result<()> {
             b.set_position(done);
         }
     };
-    if let Err(m) = a.rec.selection("pile") {
-        usage(m);
-    }
     let box_world = gmlg::pile::Pile::new(opts.cfg.clone())?.world;
     let mut rec = a.rec.recorder(
         "pile",
@@ -639,9 +632,6 @@ fn silo(a: SiloArgs) -> Result<()> {
     let b = bar(a.grains, a.quiet, "grains");
     b.set_prefix(format!("silo W={}", a.width));
     let t = Instant::now();
-    if let Err(m) = a.rec.selection("silo") {
-        usage(m);
-    }
     let mut rec = a.rec.recorder(
         "silo",
         &rules,
@@ -650,11 +640,7 @@ fn silo(a: SiloArgs) -> Result<()> {
         &gmlg::silo::silo_world(&cfg)?,
         serde_json::to_value(&cfg)?,
     )?;
-    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    if rec.is_some() {
-        let s = stop.clone();
-        let _ = ctrlc::set_handler(move || s.store(true, std::sync::atomic::Ordering::Relaxed));
-    }
+    let stop = record_cli::stop_on_ctrl_c(rec.is_some());
     let (w, samples) = pool(Some(a.threads)).install(|| match &mut rec {
         Some(r) => gmlg::silo::run_silo_observed(&cfg, &rules, &|g| b.set_position(g), &stop, r),
         None => gmlg::silo::run_silo(&cfg, &rules, &|g| b.set_position(g)),

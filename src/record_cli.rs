@@ -50,7 +50,7 @@ impl RecordArgs {
         self.record.is_some() || self.png.is_some()
     }
 
-    /// Check the options before any work; `grains`: whether the experiment has grains.
+    /// Check the options for an experiment (`gas`, `pile`, `silo`).
     pub(crate) fn selection(&self, experiment: &str) -> Result<Selection, String> {
         if !self.active() && (self.record_grains.is_some() || self.record_min_lifetime.is_some()) {
             return Err(
@@ -120,7 +120,9 @@ impl RecordArgs {
         if !self.active() {
             return Ok(None);
         }
-        let sel = self.selection(experiment).map_err(|m| anyhow::anyhow!(m))?;
+        let sel = self
+            .selection(experiment)
+            .unwrap_or_else(|m| crate::usage(m));
         let meta = Meta::new(experiment, rules, rules_dir, seed, w, sel.clone(), config);
         let mut sinks: Vec<Box<dyn Sink>> = Vec::new();
         if let Some(p) = &self.record {
@@ -164,6 +166,17 @@ fn open_sink(p: &Path, meta: &Meta, every: u64, scale: u32) -> Result<Box<dyn Si
             }
         ),
     }
+}
+
+/// A flag that Ctrl-C sets when `enabled` (a recorded run then ends cleanly, its file closed
+/// and readable); otherwise Ctrl-C keeps its default meaning.
+pub(crate) fn stop_on_ctrl_c(enabled: bool) -> std::sync::Arc<std::sync::atomic::AtomicBool> {
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    if enabled {
+        let s = stop.clone();
+        let _ = ctrlc::set_handler(move || s.store(true, std::sync::atomic::Ordering::Relaxed));
+    }
+    stop
 }
 
 /// Close a recorder and tell the user what was written.
