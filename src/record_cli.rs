@@ -220,8 +220,10 @@ pub(crate) struct ReplayArgs {
     /// A PNG frame every K updates (plus each stretch's first).
     #[arg(long, value_name = "K", default_value_t = 1)]
     png_every: u64,
+    /// Pixels per node spacing of the PNG frames.
     #[arg(long, value_name = "S", default_value_t = 8)]
     png_scale: u32,
+    /// Draw each node's net velocity as an arrow in the PNG frames.
     #[arg(long)]
     png_arrows: bool,
     /// Convert to a Rerun recording FILE.rrd (open with `rerun FILE.rrd`).
@@ -235,7 +237,7 @@ pub(crate) struct ReplayArgs {
     grain: Option<u64>,
     /// Rule directory the recording was made with (default: its recorded --rules directory if
     /// it still exists, else the built-in rules).
-    #[arg(long)]
+    #[arg(long, value_name = "DIR")]
     rules: Option<PathBuf>,
     /// Do not re-simulate: use the recorded frames only (for recordings of other rules or
     /// versions).

@@ -667,59 +667,54 @@ fn cli_records_a_pile_and_replays_converts_and_renders_it() {
     let s = |p: &Path| p.display().to_string();
     let mcap = d.join("long.mcap");
     let frames = d.join("frames");
-    let (c, _, err) = gmlg(&[
-        "pile",
-        "--size",
-        "16",
-        "--grains",
-        "60",
-        "--warmup",
-        "200",
-        "--pmu",
-        "0.34",
-        "--record-min-lifetime",
-        "25",
-        "--record-every",
-        "5",
-        "--record",
-        &s(&mcap),
-        "--png",
-        &s(&frames),
-        "--out",
-        &s(&d.join("run")),
-        "--quiet",
-    ]);
+    let base = [
+        "pile", "--size", "16", "--grains", "60", "--warmup", "200", "--pmu", "0.34", "--quiet",
+    ];
+    // A plain run first: its lifetimes fix a threshold that keeps about a quarter of the grains.
+    let (c, _, err) = gmlg(&[&base[..], &["--out", &s(&d.join("plain"))]].concat());
     assert_eq!(c, 0, "{err}");
-    // Recording does not change the run: same grains.csv as without it.
-    let (c, _, err) = gmlg(&[
-        "pile",
-        "--size",
-        "16",
-        "--grains",
-        "60",
-        "--warmup",
-        "200",
-        "--pmu",
-        "0.34",
-        "--out",
-        &s(&d.join("plain")),
-        "--quiet",
-    ]);
-    assert_eq!(c, 0, "{err}");
-    let csv = std::fs::read_to_string(d.join("run/grains.csv")).unwrap();
-    assert_eq!(
-        csv,
-        std::fs::read_to_string(d.join("plain/grains.csv")).unwrap()
-    );
-    let long: Vec<u64> = csv
+    let plain = std::fs::read_to_string(d.join("plain/grains.csv")).unwrap();
+    let rows: Vec<(u64, u64)> = plain
         .lines()
         .skip(1)
-        .filter_map(|l| {
+        .map(|l| {
             let f: Vec<&str> = l.split(',').collect();
-            (f[2].parse::<u64>().unwrap() >= 25).then(|| f[0].parse().unwrap())
+            (f[0].parse().unwrap(), f[2].parse().unwrap())
         })
         .collect();
-    assert!(!long.is_empty(), "no avalanche of 25 updates in 60 grains");
+    let mut t: Vec<u64> = rows.iter().map(|r| r.1).collect();
+    t.sort_unstable();
+    let thr = t[t.len() * 3 / 4].to_string();
+    let long: Vec<u64> = rows
+        .iter()
+        .filter(|r| r.1 >= t[t.len() * 3 / 4])
+        .map(|r| r.0)
+        .collect();
+    let (c, _, err) = gmlg(
+        &[
+            &base[..],
+            &[
+                "--record-min-lifetime",
+                &thr,
+                "--record-every",
+                "5",
+                "--record",
+                &s(&mcap),
+                "--png",
+                &s(&frames),
+                "--out",
+                &s(&d.join("run")),
+            ],
+        ]
+        .concat(),
+    );
+    assert_eq!(c, 0, "{err}");
+    // Recording does not change the run: the same grains.csv as without it.
+    assert_eq!(
+        std::fs::read_to_string(d.join("run/grains.csv")).unwrap(),
+        plain
+    );
+    assert!(!long.is_empty() && long.len() < 60);
     let (c, out, err) = gmlg(&["replay", &s(&mcap), "--info"]);
     assert_eq!(c, 0, "{err}");
     assert!(
@@ -742,7 +737,8 @@ fn cli_records_a_pile_and_replays_converts_and_renders_it() {
     ]);
     assert_eq!(c, 0, "{err}");
     assert!(out.contains("1 stretch(es)"), "{out}");
-    assert!(std::fs::read_dir(&one).unwrap().count() >= 25);
+    let t_one = rows.iter().find(|r| r.0 == long[0]).unwrap().1 as usize;
+    assert_eq!(std::fs::read_dir(&one).unwrap().count(), t_one + 1);
     assert!(std::fs::read_dir(&frames).unwrap().count() > 0);
     if cfg!(feature = "rerun") {
         let rrd = d.join("long.rrd");
