@@ -17,25 +17,160 @@ pub enum Warmup {
 }
 
 /// The stationarity criterion of `--warmup auto`, as stated in `--help` and `run.json`.
-pub const AUTO_CRITERION: &str = "windows of w = max(100, 5·L) grains; stationary after the first window in which at least 80% of the grains dropped left through the rim and the mean pile mass differs by at most 2% from the previous window's; at most 100 windows";
+pub const AUTO_CRITERION: &str = "windows of w = max(100, 5·L) grains; after each window, over the trailing K = max(10, ⌈4·L²/w⌉) windows (at least 4·L² grains, several of the large relaxation events, whose period grows like L²): stationary when at least 80% of the grains dropped in those K windows left through the rim and the least-squares trend of the window-mean pile mass, times the span of K·w grains, is at most 5% of the mean mass over the span (in either direction); at most 250 windows";
 
+/// Grains per window of the `--warmup auto` criterion.
 pub fn auto_window(size: usize) -> u64 {
     (5 * size as u64).max(100)
+}
+
+/// Windows in the trailing span the `--warmup auto` criterion fits a trend over.
+pub fn auto_span(size: usize) -> usize {
+    let w = auto_window(size);
+    let l2 = (size as u64) * (size as u64);
+    (4 * l2).div_ceil(w).max(10) as usize
+}
+
+/// Most windows of warm-up before `--warmup auto` gives up.
+pub const AUTO_MAX_WINDOWS: u64 = 250;
+/// Least fraction of the grains dropped over the span that must leave through the rim.
+pub const AUTO_OUTFLOW_FRACTION: f64 = 0.8;
+/// Largest fitted drift across the span, as a fraction of the span's mean mass.
+pub const AUTO_MAX_DRIFT: f64 = 0.05;
+
+/// The outcome of the `--warmup auto` test over one trailing span of windows.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TrendTest {
+    /// Windows in the span (K) and grains per window (w).
+    pub windows: usize,
+    pub window: u64,
+    /// Mean of the window-mean masses over the span.
+    pub mean_mass: f64,
+    /// Least-squares slope of the window-mean mass per window, times K: the mass change the
+    /// trend predicts across the K·w grains of the span.
+    pub drift: f64,
+    /// `drift / mean_mass`.
+    pub relative_drift: f64,
+    /// Grains that left through the rim over the span, per grain dropped.
+    pub outflow_fraction: f64,
+    pub stationary: bool,
+}
+
+impl TrendTest {
+    /// One line for messages: drift, outflow balance and their limits.
+    pub fn describe(&self) -> String {
+        format!(
+            "over the last {} windows ({} grains) the mass trend was {:+.1}% of the mean mass {:.0} (limit ±{:.0}%) and {:.0}% of the grains left through the rim (need ≥ {:.0}%)",
+            self.windows,
+            self.windows as u64 * self.window,
+            100.0 * self.relative_drift,
+            self.mean_mass,
+            100.0 * AUTO_MAX_DRIFT,
+            100.0 * self.outflow_fraction,
+            100.0 * AUTO_OUTFLOW_FRACTION
+        )
+    }
+}
+
+/// The `--warmup auto` decision over window statistics: `means[i]` is the mean pile mass after
+/// each grain of window i, `outflows[i]` the grains that left through the rim during it, each
+/// window `window` grains long. Tests the trailing `span` windows; `None` while there are
+/// fewer. A pure function, so it can be checked on synthetic series.
+pub fn trend_test(means: &[f64], outflows: &[u64], window: u64, span: usize) -> Option<TrendTest> {
+    assert_eq!(means.len(), outflows.len());
+    if span < 2 || means.len() < span {
+        return None;
+    }
+    let m = &means[means.len() - span..];
+    let o = &outflows[outflows.len() - span..];
+    let k = span as f64;
+    let xbar = (k - 1.0) / 2.0;
+    let mean_mass = m.iter().sum::<f64>() / k;
+    let (mut sxy, mut sxx) = (0.0, 0.0);
+    for (i, y) in m.iter().enumerate() {
+        let x = i as f64 - xbar;
+        sxy += x * (y - mean_mass);
+        sxx += x * x;
+    }
+    let drift = sxy / sxx * k;
+    let relative_drift = drift / mean_mass.max(1.0);
+    let outflow_fraction = o.iter().sum::<u64>() as f64 / (k * window as f64);
+    Some(TrendTest {
+        windows: span,
+        window,
+        mean_mass,
+        drift,
+        relative_drift,
+        outflow_fraction,
+        stationary: outflow_fraction >= AUTO_OUTFLOW_FRACTION
+            && relative_drift.abs() <= AUTO_MAX_DRIFT,
+    })
 }
 
 #[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct DriverState {
     pub warming: bool,
     pub warmup_grains: u64,
-    pub window_mass_prev: Option<f64>,
     pub window_mass_sum: f64,
     pub window_outflow: u64,
     pub window_count: u64,
     pub windows: u64,
+    /// Mean mass and outflow of every finished warm-up window (`--warmup auto`).
+    #[serde(default)]
+    pub window_means: Vec<f64>,
+    #[serde(default)]
+    pub window_outflows: Vec<u64>,
+    /// The last trend test of the warm-up (the one that ended it, when it ended).
+    #[serde(default)]
+    pub warmup_trend: Option<TrendTest>,
     pub measured: u64,
     pub capped_measured: u64,
     pub outflow_measured: u64,
     pub updates_measured: u64,
+}
+
+impl DriverState {
+    /// Feed one warm-up grain (the pile mass after it and its outflow) to the `--warmup auto`
+    /// criterion for a pile of `size` columns: `Ok(true)` when the pile is stationary, an
+    /// error when [`AUTO_MAX_WINDOWS`] windows have passed without.
+    pub fn auto_grain(&mut self, size: usize, mass: u64, outflow: u64) -> Result<bool, GmlgError> {
+        let window = auto_window(size);
+        self.window_mass_sum += mass as f64;
+        self.window_outflow += outflow;
+        self.window_count += 1;
+        if self.window_count < window {
+            return Ok(false);
+        }
+        self.window_means
+            .push(self.window_mass_sum / self.window_count as f64);
+        self.window_outflows.push(self.window_outflow);
+        self.windows += 1;
+        self.window_mass_sum = 0.0;
+        self.window_outflow = 0;
+        self.window_count = 0;
+        let t = trend_test(
+            &self.window_means,
+            &self.window_outflows,
+            window,
+            auto_span(size),
+        );
+        if t.is_some() {
+            self.warmup_trend = t;
+        }
+        if t.is_some_and(|t| t.stationary) {
+            return Ok(true);
+        }
+        if self.windows >= AUTO_MAX_WINDOWS {
+            return Err(GmlgError::Value(format!(
+                "no stationary pile after {} grains of warm-up ({} windows of {window}): {}; the criterion: {AUTO_CRITERION}",
+                self.windows * window,
+                self.windows,
+                self.warmup_trend
+                    .map_or("too few windows for a trend".to_string(), |t| t.describe()),
+            )));
+        }
+        Ok(false)
+    }
 }
 
 /// Everything a run needs besides the rules.
@@ -67,6 +202,8 @@ pub struct RunSummary {
     pub threads: usize,
     pub warmup: String,
     pub warmup_criterion: Option<String>,
+    /// The trend test that ended an automatic warm-up (`--warmup auto`).
+    pub warmup_trend: Option<TrendTest>,
     pub warmup_grains: u64,
     pub grains_measured: u64,
     pub grains_capped: u64,
@@ -154,7 +291,6 @@ pub fn run_pile(
             .map_err(io(csv_path.display().to_string()))?;
         written += h.len() as u64;
     }
-    let window = auto_window(opts.cfg.size);
     let mut last_ckpt = Instant::now();
     let mut interrupted = false;
     let mut grains_this_session = 0u64;
@@ -196,30 +332,8 @@ pub fn run_pile(
         grains_this_session += 1;
         if st.warming {
             st.warmup_grains += 1;
-            if opts.warmup == Warmup::Auto {
-                st.window_mass_sum += rec.mass as f64;
-                st.window_outflow += rec.outflow;
-                st.window_count += 1;
-                if st.window_count == window {
-                    let mean = st.window_mass_sum / window as f64;
-                    let balanced = st.window_outflow as f64 >= 0.8 * window as f64;
-                    let steady = st
-                        .window_mass_prev
-                        .is_some_and(|p| (mean - p).abs() <= 0.02 * mean.max(1.0));
-                    st.windows += 1;
-                    st.window_mass_prev = Some(mean);
-                    st.window_mass_sum = 0.0;
-                    st.window_outflow = 0;
-                    st.window_count = 0;
-                    if balanced && steady {
-                        st.warming = false;
-                    } else if st.windows >= 100 {
-                        return Err(GmlgError::Value(format!(
-                            "no stationary pile after {} grains of warm-up ({AUTO_CRITERION})",
-                            st.warmup_grains
-                        )));
-                    }
-                }
+            if opts.warmup == Warmup::Auto && st.auto_grain(opts.cfg.size, rec.mass, rec.outflow)? {
+                st.warming = false;
             }
             progress(
                 st.warmup_grains,
@@ -270,6 +384,7 @@ pub fn run_pile(
             Warmup::Auto => "auto".into(),
         },
         warmup_criterion: (opts.warmup == Warmup::Auto).then(|| AUTO_CRITERION.to_string()),
+        warmup_trend: st.warmup_trend.filter(|_| opts.warmup == Warmup::Auto),
         warmup_grains: st.warmup_grains,
         grains_measured: st.measured,
         grains_capped: st.capped_measured,

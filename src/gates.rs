@@ -17,7 +17,8 @@ pub struct GateConfig {
     pub p_mu: Vec<f64>,
     pub p_k: f64,
     pub p_g: f64,
-    pub warmup: u64,
+    /// Most warm-up grains per run; `None`: the bound of the `--warmup auto` criterion.
+    pub warmup: Option<u64>,
     pub grains: u64,
     pub seed: u64,
 }
@@ -29,7 +30,7 @@ impl GateConfig {
             p_mu: vec![0.2, 0.5, 0.8],
             p_k: 0.5,
             p_g: 0.1,
-            warmup: 6000,
+            warmup: None,
             grains: 1500,
             seed: 1,
         }
@@ -40,7 +41,7 @@ impl GateConfig {
             p_mu: vec![0.2, 0.35, 0.5, 0.65, 0.8],
             p_k: 0.5,
             p_g: 0.1,
-            warmup: 20000,
+            warmup: None,
             grains: 4000,
             seed: 1,
         }
@@ -70,6 +71,8 @@ pub struct GateRun {
     /// Warm-up grains run, and whether the stationarity criterion was met.
     pub warmup_grains: u64,
     pub stationary: bool,
+    /// The last trend test of the warm-up.
+    pub warmup_trend: Option<crate::driver::TrendTest>,
     pub mean_lifetime: f64,
     pub seconds: f64,
 }
@@ -93,24 +96,19 @@ fn run_one(set: &TableSet, size: usize, p_mu: f64, c: &GateConfig) -> Result<Gat
     let mut masses = Vec::new();
     let mut life = 0u64;
     let mut shape = "pile".to_string();
-    // Warm-up: the `--warmup auto` criterion of `gmlg pile`, at most `c.warmup` grains.
-    let window = crate::driver::auto_window(size);
-    let (mut wsum, mut wout, mut wn, mut prev) = (0.0, 0u64, 0u64, None::<f64>);
+    // Warm-up: the `--warmup auto` criterion of `gmlg pile`, at most `c.warmup` grains (and
+    // at most the criterion's own bound).
+    let cap = c.warmup.unwrap_or(u64::MAX);
+    let mut st = crate::driver::DriverState::default();
     let mut warm = 0u64;
     let mut stationary = false;
-    while warm < c.warmup && !stationary {
+    while warm < cap && !stationary {
         match p.drop_grain(&rules) {
             Ok(r) => {
                 warm += 1;
-                wsum += r.mass as f64;
-                wout += r.outflow;
-                wn += 1;
-                if wn == window {
-                    let mean = wsum / wn as f64;
-                    stationary = wout as f64 >= 0.8 * wn as f64
-                        && prev.is_some_and(|q: f64| (mean - q).abs() <= 0.02 * mean.max(1.0));
-                    prev = Some(mean);
-                    (wsum, wout, wn) = (0.0, 0, 0);
+                match st.auto_grain(size, r.mass, r.outflow) {
+                    Ok(s) => stationary = s,
+                    Err(_) => break,
                 }
             }
             Err(_) => {
@@ -183,6 +181,7 @@ fn run_one(set: &TableSet, size: usize, p_mu: f64, c: &GateConfig) -> Result<Gat
         grains: out.len() as u64,
         warmup_grains: warm,
         stationary,
+        warmup_trend: st.warmup_trend,
         mean_lifetime: life as f64 / n,
         seconds: t.elapsed().as_secs_f64(),
     })

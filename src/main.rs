@@ -139,10 +139,8 @@ struct PileArgs {
     /// Grains to measure after the warm-up.
     #[arg(long, default_value_t = 2000)]
     grains: u64,
-    /// Warm-up before measuring: a number of grains, or `auto` (windows of w = max(100, 5·L) grains;
-    /// stationary after the first window in which ≥ 80% of the grains left through the rim and the mean pile mass
-    /// differs by ≤ 2% from the previous window's; at most 100 windows).
-    #[arg(long, default_value = "auto")]
+    /// Warm-up before measuring: a number of grains, or `auto` (the criterion below).
+    #[arg(long, default_value = "auto", long_help = format!("Warm-up before measuring: a number of grains, or `auto`: {}.", gmlg::driver::AUTO_CRITERION))]
     warmup: String,
     /// Cap K on updates per grain; a grain that hits it is flagged in grains.csv and counted in run.json.
     #[arg(long, default_value_t = 100_000)]
@@ -249,7 +247,8 @@ struct GatesArgs {
     #[arg(long)]
     grains: Option<u64>,
     /// Most warm-up grains per run (the warm-up ends as soon as the pile is stationary by the
-    /// `gmlg pile --warmup auto` criterion; a run that never is fails G1).
+    /// `gmlg pile --warmup auto` criterion; a run that never is fails G1); default: the
+    /// criterion's own bound.
     #[arg(long)]
     warmup: Option<u64>,
     #[arg(long = "pk", default_value_t = 0.5)]
@@ -629,7 +628,7 @@ fn gates(a: GatesArgs) -> Result<()> {
         c.grains = g;
     }
     if let Some(w) = a.warmup {
-        c.warmup = w;
+        c.warmup = Some(w);
     }
     c.p_k = a.p_k;
     c.p_g = a.p_g;
@@ -664,14 +663,17 @@ fn gates(a: GatesArgs) -> Result<()> {
         return Ok(());
     }
     println!(
-        "gmlg gates on {} (rules hash {:016x}), p_k={} p_g={}, at most {} warm-up + {} grains per run, {:.0} s",
+        "gmlg gates on {} (rules hash {:016x}), p_k={} p_g={}, warm-up {} + {} grains per run, {:.0} s",
         a.rules
             .as_ref()
             .map_or("built-in rules".to_string(), |p| p.display().to_string()),
         rules.set.rules_hash(),
         c.p_k,
         c.p_g,
-        c.warmup,
+        c.warmup.map_or(
+            "to stationarity (`--warmup auto`)".to_string(),
+            |w| format!("to stationarity, at most {w}")
+        ),
         c.grains,
         t.elapsed().as_secs_f64()
     );

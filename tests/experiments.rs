@@ -217,3 +217,171 @@ fn active_region_updating_is_bit_identical_to_full_updates() {
     assert_eq!(w1.state_hash(), w2.state_hash());
     assert_eq!(format!("{s1:?}"), format!("{s2:?}"));
 }
+
+/// Feed a synthetic per-grain (mass, outflow) series to the `--warmup auto` criterion of a pile
+/// of `size` columns; the grain at which it declared the pile stationary, or the error.
+fn auto_warmup(
+    size: usize,
+    series: impl Iterator<Item = (u64, u64)>,
+) -> Result<Option<u64>, String> {
+    let mut st = gmlg::driver::DriverState::default();
+    for (g, (m, o)) in series.enumerate() {
+        if st.auto_grain(size, m, o).map_err(|e| e.to_string())? {
+            return Ok(Some(g as u64 + 1));
+        }
+    }
+    Ok(None)
+}
+
+/// A pile filling at `rate` grains per grain dropped (the rest leaving through the rim), with a
+/// large avalanche of `drop` grains every `every` grains.
+fn rising(start: f64, rate: f64, drop: u64, every: u64) -> impl Iterator<Item = (u64, u64)> {
+    let mut mass = start;
+    let mut kept = 0.0;
+    (1..).map(move |g: u64| {
+        // Grains kept so far, as integers: the outflow of this grain is what was not kept.
+        let k = (rate * g as f64).floor() - kept;
+        kept += k;
+        let mut out = 1 - k as u64;
+        mass += k;
+        if g.is_multiple_of(every) {
+            mass -= drop as f64;
+            out += drop;
+        }
+        (mass as u64, out)
+    })
+}
+
+#[test]
+fn auto_warmup_rejects_a_rising_pile_even_with_big_avalanches() {
+    use gmlg::driver::{AUTO_MAX_WINDOWS, auto_span, auto_window};
+    // L = 24 (w = 120): a pile of ~1800 keeping 0.15 of every grain (85% leave), with an
+    // avalanche of 150 grains (8% of the pile) every 2000: it still grows by 0.075 grains per
+    // grain. Consecutive windows differ by ~1% of the mass, so the old "two windows within 2%"
+    // test passed it at the first balanced window; the trend over the span must not.
+    let w = auto_window(24) as usize;
+    let s: Vec<(u64, u64)> = rising(1800.0, 0.15, 150, 2000).take(3 * w).collect();
+    let mean = |k: usize| {
+        s[k * w..(k + 1) * w]
+            .iter()
+            .map(|x| x.0 as f64)
+            .sum::<f64>()
+            / w as f64
+    };
+    assert!((mean(2) - mean(1)).abs() <= 0.02 * mean(2));
+    let n = (auto_span(24) + 20) * w;
+    assert_eq!(
+        auto_warmup(24, rising(1800.0, 0.15, 150, 2000).take(n)),
+        Ok(None)
+    );
+    // L = 48: system-size avalanches of 2000 grains every 2400, refilled at 0.95 per grain:
+    // +280 grains per period, a sawtooth on a rising ramp.
+    let n = (auto_span(48) + 20) * auto_window(48) as usize;
+    assert_eq!(
+        auto_warmup(48, rising(4000.0, 0.95, 2000, 2400).take(n)),
+        Ok(None)
+    );
+    // A pile that never settles ends the warm-up with a clear error after the bound.
+    let e = auto_warmup(24, rising(1800.0, 0.2, 0, u64::MAX)).unwrap_err();
+    assert!(e.contains("no stationary pile after 30000 grains"), "{e}");
+    assert!(
+        e.contains(&format!("{AUTO_MAX_WINDOWS} windows of 120")),
+        "{e}"
+    );
+    assert!(e.contains("the mass trend was +"), "{e}");
+    assert!(e.contains("the criterion: windows of w"), "{e}");
+}
+
+#[test]
+fn auto_warmup_accepts_a_stationary_sawtooth_of_large_avalanches() {
+    use gmlg::driver::{auto_span, auto_window};
+    // The L = 48, p_g = 0.2 piles: the mass climbs by ~2000 grains (40% of the pile) over
+    // ~2400 grains, then one avalanche sheds it. Stationary from the first grain: the
+    // criterion must say so within a few windows of its span (the old criterion failed 7 of
+    // 70 such runs).
+    for (period, amplitude) in [(2400u64, 2000u64), (3000, 2400), (2000, 1500)] {
+        let rate = amplitude as f64 / period as f64;
+        let g = auto_warmup(48, rising(5000.0, rate, amplitude, period))
+            .unwrap()
+            .expect("stationary");
+        let w = auto_window(48);
+        let k = auto_span(48) as u64;
+        assert!(g >= k * w, "before a whole span: {g}");
+        assert!(
+            g <= (k + 12) * w,
+            "period {period}: stationary only after {g} grains"
+        );
+    }
+    // And the irregular L = 24 kind: avalanches of 8% every 700 grains.
+    let g = auto_warmup(24, rising(1800.0, 150.0 / 700.0, 150, 700))
+        .unwrap()
+        .expect("stationary");
+    assert_eq!(g, auto_span(24) as u64 * auto_window(24));
+}
+
+#[test]
+fn the_trend_test_on_window_statistics() {
+    use gmlg::driver::trend_test;
+    // Flat and balanced: stationary.
+    let t = trend_test(&[100.0; 10], &[100; 10], 100, 10).unwrap();
+    assert!(t.stationary && t.drift.abs() < 1e-9 && (t.outflow_fraction - 1.0).abs() < 1e-12);
+    // Too few windows: no verdict.
+    assert!(trend_test(&[100.0; 9], &[100; 9], 100, 10).is_none());
+    // A rise of 1 per window over 10 windows: drift 10 = 10% of ~104.5: not stationary.
+    let m: Vec<f64> = (0..10).map(|i| 100.0 + i as f64).collect();
+    let t = trend_test(&m, &[100; 10], 100, 10).unwrap();
+    assert!((t.drift - 10.0).abs() < 1e-9 && !t.stationary, "{t:?}");
+    // Flat but 79% outflow: not stationary.
+    assert!(
+        !trend_test(&[100.0; 10], &[79; 10], 100, 10)
+            .unwrap()
+            .stationary
+    );
+    // Only the trailing span counts: a steep rise before it does not.
+    let mut m: Vec<f64> = (0..20).map(|i| 10.0 * i as f64).collect();
+    m.extend([200.0; 10]);
+    assert!(trend_test(&m, &[100; 30], 100, 10).unwrap().stationary);
+}
+
+#[test]
+fn resume_during_the_auto_warmup_gives_the_same_grains_csv() {
+    let base = std::env::temp_dir().join(format!("gmlg-auto-{}", std::process::id()));
+    let r = rules(0.34);
+    let go = |dir: &std::path::Path, stop_warm_at: Option<u64>, resume: bool| {
+        let opts = RunOptions {
+            cfg: PileConfig::new(10, 4),
+            grains: 100,
+            warmup: Warmup::Auto,
+            out: dir.to_path_buf(),
+            checkpoint_every: Duration::from_secs(3600),
+            rules_dir: None,
+            threads: 1,
+        };
+        let stop = AtomicBool::new(false);
+        let ck = resume.then(|| gmlg::driver::read_checkpoint(dir).unwrap());
+        if !resume {
+            gmlg::driver::prepare_out_dir(dir, true).unwrap();
+        }
+        let progress = |done: u64, _t: u64, warming: bool| {
+            if stop_warm_at.is_some_and(|k| warming && done >= k) {
+                stop.store(true, Ordering::Relaxed);
+            }
+        };
+        let s = run_pile(&opts, &r, ck, &stop, &progress).unwrap();
+        (s, std::fs::read_to_string(dir.join("grains.csv")).unwrap())
+    };
+    let (sa, a) = go(&base.join("a"), None, false);
+    assert_eq!(a.lines().count(), 101);
+    let t = sa.warmup_trend.expect("a trend test in run.json");
+    assert!(t.stationary, "{t:?}");
+    let span = gmlg::driver::auto_span(10) as u64 * gmlg::driver::auto_window(10);
+    assert!(sa.warmup_grains >= span, "{}", sa.warmup_grains);
+    // Interrupt in the middle of the span, then resume: the same warm-up, the same grains.
+    let (sb, part) = go(&base.join("b"), Some(span / 2 + 37), false);
+    assert!(sb.interrupted && part.lines().count() == 1);
+    let (sc, c) = go(&base.join("b"), None, true);
+    assert_eq!(a, c);
+    assert_eq!(sc.warmup_grains, sa.warmup_grains);
+    assert_eq!(sc.warmup_trend, sa.warmup_trend);
+    let _ = std::fs::remove_dir_all(base);
+}

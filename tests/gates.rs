@@ -8,7 +8,7 @@ fn small() -> GateConfig {
         p_mu: vec![0.2, 0.8],
         p_k: 0.5,
         p_g: 0.1,
-        warmup: 400,
+        warmup: Some(400),
         grains: 150,
         seed: 2,
     }
@@ -45,7 +45,7 @@ fn the_any_one_support_of_the_first_draft_builds_towers() {
     let c = gmlg::ruleset::compile_dir(&dir).unwrap_or_else(|e| panic!("{e:?}"));
     let cfg = GateConfig {
         p_mu: vec![0.8],
-        warmup: 3000,
+        warmup: Some(3000),
         ..small()
     };
     let (runs, gates) = run_gates(&c.tables, &cfg, &|| {}).unwrap();
