@@ -61,7 +61,7 @@ pub(crate) struct ParamArgs {
     #[arg(long = "pmu", default_value_t = 0.5)]
     pub(crate) p_mu: f64,
     /// Gravity p_g: probability of a gravity move per update.
-    #[arg(long = "pg", default_value_t = 0.1)]
+    #[arg(long = "pg", default_value_t = gmlg::rules::DEFAULT_P_G)]
     pub(crate) p_g: f64,
     /// Use the rule set in DIR (expanded and validated at run time) instead of the built-in tables.
     #[arg(long)]
@@ -253,7 +253,7 @@ struct GatesArgs {
     warmup: Option<u64>,
     #[arg(long = "pk", default_value_t = 0.5)]
     p_k: f64,
-    #[arg(long = "pg", default_value_t = 0.1)]
+    #[arg(long = "pg", default_value_t = gmlg::rules::DEFAULT_P_G)]
     p_g: f64,
     #[arg(long, default_value_t = 1)]
     seed: u64,

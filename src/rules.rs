@@ -19,12 +19,16 @@ pub struct Params {
     pub p_g: f64,
 }
 
+/// The default gravity parameter p_g of every command (the paper does not give it; chosen in
+/// `docs/CALIBRATION.md`).
+pub const DEFAULT_P_G: f64 = 0.1;
+
 impl Default for Params {
     fn default() -> Self {
         Params {
             p_k: 0.5,
             p_mu: 0.5,
-            p_g: 0.1,
+            p_g: DEFAULT_P_G,
         }
     }
 }

@@ -349,7 +349,7 @@ impl PlanSpec {
             grains,
             warmup: "auto".into(),
             p_k: 0.5,
-            p_g: 0.1,
+            p_g: crate::rules::DEFAULT_P_G,
             master_seed: 1,
             max_updates_per_grain: 100_000,
             interval: 10,
