@@ -47,9 +47,17 @@ fn pool(n: usize) -> rayon::ThreadPool {
         .expect("pool")
 }
 
+/// The parameters of the gas and lookup workloads: fixed (p_g = 0.1, the default when the
+/// README's numbers were measured), so that results stay comparable when defaults change.
+const GAS_PARAMS: Params = Params {
+    p_k: 0.5,
+    p_mu: 0.5,
+    p_g: 0.1,
+};
+
 /// Full GMLG update of a periodic gas (all rule families on), million site updates per second.
 pub fn gas_msups(n: usize, threads: usize, reps: usize, steps: u64) -> Stat {
-    let rules = Rules::builtin(Params::default()).expect("rules");
+    let rules = Rules::builtin(GAS_PARAMS).expect("rules");
     let mut w = World::new(n, n, true).expect("world");
     w.fill_random(0.2, 0.05, 1).expect("fill");
     let p = pool(threads);
@@ -98,7 +106,7 @@ pub fn pile_gps(size: usize, full: bool, warm: u64, grains: u64, reps: usize) ->
 
 /// The table lookup alone: million collision-table picks per second.
 pub fn lookup_mps(reps: usize) -> Stat {
-    let rules = Rules::builtin(Params::default()).expect("rules");
+    let rules = Rules::builtin(GAS_PARAMS).expect("rules");
     let valid: Vec<usize> = (0..8192)
         .filter(|&i| rules.collision.entries[i] != u32::MAX)
         .collect();
