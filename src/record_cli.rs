@@ -19,8 +19,8 @@ pub(crate) struct RecordArgs {
     /// numbered as in grains.csv (pile) or in pouring order (silo).
     #[arg(long, value_name = "A..B")]
     pub(crate) record_grains: Option<String>,
-    /// Record only avalanches that last at least T updates (pile; each avalanche is buffered
-    /// from its start until its lifetime is known).
+    /// Record only avalanches that last at least T updates (pile; each avalanche's starting
+    /// state is held until its lifetime is known, and a kept one is re-simulated exactly).
     #[arg(long, value_name = "T")]
     pub(crate) record_min_lifetime: Option<u64>,
     /// A lattice frame (image and exact state) every K updates, plus the first of each

@@ -272,7 +272,8 @@ impl Event {
 pub struct Selection {
     /// Grains A..B (A included, B excluded), in the numbering of `grains.csv`.
     pub grains: Option<(u64, u64)>,
-    /// Keep only avalanches at least this long (buffered from their start).
+    /// Keep only avalanches at least this long (held back from their start; a kept one is
+    /// re-simulated into the recording).
     pub min_lifetime: Option<u64>,
     /// A state frame every this many updates (plus the first of each recorded stretch).
     pub every: u64,
@@ -406,7 +407,16 @@ pub struct RecordStats {
     pub grains_dropped: u64,
 }
 
-/// The observer that records: applies the [`Selection`], buffers avalanches until their
+/// An avalanche held back until its lifetime is known (`--record-min-lifetime`): only its
+/// starting state and injection, so that grains left out cost one state copy each. A kept
+/// avalanche is re-simulated from that state, exactly, into the sinks.
+struct Pending {
+    key: Option<Snapshot>,
+    active_region: bool,
+    events: Vec<Event>,
+}
+
+/// The observer that records: applies the [`Selection`], holds avalanches back until their
 /// lifetime is known, and feeds its sinks.
 pub struct Recorder {
     sinks: Vec<Box<dyn Sink>>,
@@ -416,7 +426,7 @@ pub struct Recorder {
     grain: Option<u64>,
     on: bool,
     key_due: bool,
-    buffer: Option<Vec<Item>>,
+    pending: Option<Pending>,
     error: Option<GmlgError>,
     pub stats: RecordStats,
 }
@@ -432,17 +442,19 @@ impl Recorder {
             seed,
             grain: None,
             key_due: true,
-            buffer: None,
+            pending: None,
             error: None,
             stats: RecordStats::default(),
         }
     }
 
-    fn emit(&mut self, item: Item) {
-        if let Some(b) = &mut self.buffer {
-            b.push(item);
-            return;
+    fn fail(&mut self, e: GmlgError) {
+        if self.error.is_none() {
+            self.error = Some(e);
         }
+    }
+
+    fn emit(&mut self, item: Item) {
         let r = match &item {
             Item::Frame(f) => {
                 self.stats.frames += 1;
@@ -461,22 +473,40 @@ impl Recorder {
                 self.sinks.iter_mut().try_for_each(|s| s.event(e))
             }
         };
-        if let Err(e) = r
-            && self.error.is_none()
-        {
-            self.error = Some(e);
+        if let Err(e) = r {
+            self.fail(e);
         }
     }
 
-    /// Close every sink; the first error met while recording, if any, is returned here.
-    pub fn finish(mut self) -> Result<Vec<String>, GmlgError> {
-        // An avalanche still buffered (the run was interrupted) is kept: it is what the user
-        // was waiting for.
-        if let Some(b) = self.buffer.take() {
-            for it in b {
-                self.emit(it);
-            }
+    /// Re-simulate a held-back avalanche from its start up to `end` (the live world at the
+    /// avalanche's end), recording every update; the end states must agree exactly.
+    fn replay_pending(&mut self, p: Pending, end: &World) -> Result<(), GmlgError> {
+        let Some(key) = p.key else {
+            return Ok(());
+        };
+        let mut w = key.to_world(p.active_region)?;
+        for e in p.events {
+            self.emit(Item::Event(e));
         }
+        self.key_due = true;
+        while w.update < end.update {
+            self.before_step(&w);
+            let st = crate::step::step(&mut w, &self.rules, self.seed);
+            self.after_step(&w, &st);
+        }
+        if w.node != end.node || w.hb != end.hb || w.update != end.update {
+            return Err(GmlgError::Value(format!(
+                "recording: the re-simulated avalanche of grain {:?} ended in another state than the run (update {})",
+                self.grain, end.update
+            )));
+        }
+        Ok(())
+    }
+
+    /// Close every sink; the first error met while recording, if any, is returned here. (An
+    /// avalanche still held back, of a run stopped inside it, is left out: its lifetime is
+    /// unknown.)
+    pub fn finish(mut self) -> Result<Vec<String>, GmlgError> {
         let mut lines = Vec::new();
         for s in &mut self.sinks {
             lines.push(s.finish()?);
@@ -497,7 +527,11 @@ impl Observer for Recorder {
             self.key_due = true;
         }
         if self.on && self.sel.min_lifetime.is_some() {
-            self.buffer = Some(Vec::new());
+            self.pending = Some(Pending {
+                key: None,
+                active_region: false,
+                events: Vec::new(),
+            });
         }
     }
 
@@ -506,18 +540,29 @@ impl Observer for Recorder {
             return;
         }
         let k = w.idx(i, j);
-        self.emit(Item::Event(Event::GrainInjected {
+        let e = Event::GrainInjected {
             update: w.update,
             grain: self.grain,
             i,
             j,
             node: w.node[k],
             hb: w.hb[k] & !GEOM,
-        }));
+        };
+        match &mut self.pending {
+            Some(p) => p.events.push(e),
+            None => self.emit(Item::Event(e)),
+        }
     }
 
     fn before_step(&mut self, w: &World) {
         if !self.on {
+            return;
+        }
+        if let Some(p) = &mut self.pending {
+            if p.key.is_none() {
+                p.key = Some(Snapshot::of(w));
+                p.active_region = w.active_region;
+            }
             return;
         }
         let key = std::mem::take(&mut self.key_due);
@@ -542,7 +587,7 @@ impl Observer for Recorder {
     }
 
     fn after_step(&mut self, w: &World, st: &StepStats) {
-        if self.on {
+        if self.on && self.pending.is_none() {
             self.emit(Item::Metrics(Metrics::of(w, st, self.grain)));
         }
     }
@@ -551,7 +596,7 @@ impl Observer for Recorder {
         if !self.on {
             return;
         }
-        self.emit(Item::Event(Event::AvalancheEnded {
+        let end = Event::AvalancheEnded {
             update: w.update,
             grain: rec.grain,
             lifetime: rec.lifetime,
@@ -559,17 +604,19 @@ impl Observer for Recorder {
             dissipated: rec.dissipated,
             mass: rec.mass,
             capped: rec.capped,
-        }));
-        if let Some(b) = self.buffer.take() {
+        };
+        if let Some(p) = self.pending.take() {
             if self.sel.min_lifetime.is_none_or(|t| rec.lifetime >= t) {
                 self.stats.grains_kept += 1;
-                for it in b {
-                    self.emit(it);
+                if let Err(e) = self.replay_pending(p, w) {
+                    self.fail(e);
                 }
+                self.emit(Item::Event(end));
             } else {
                 self.stats.grains_dropped += 1;
             }
         } else {
+            self.emit(Item::Event(end));
             self.stats.grains_kept += 1;
         }
         self.on = false;
