@@ -449,7 +449,7 @@ fn damaged_and_foreign_files_give_clear_errors_never_panics() {
     );
     // Every cut and a spread of flipped bytes: an Ok or an Err, never a panic.
     let mut rng = 0x9e3779b97f4a7c15u64;
-    for k in 0..300 {
+    for k in 0..2000 {
         rng ^= rng << 13;
         rng ^= rng >> 7;
         rng ^= rng << 17;

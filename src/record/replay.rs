@@ -190,9 +190,14 @@ pub fn read(path: &Path, allow_truncated: bool) -> Result<Recording, GmlgError> 
 const RECORD_LIMIT: usize = 256 << 20;
 
 /// Every record of an MCAP file, chunks unpacked, lengths bounded by [`RECORD_LIMIT`].
+///
+/// Chunks are decompressed here, not by the `mcap` crate: its streaming decompressor loops
+/// forever on a chunk whose compressed size was damaged (seen with one flipped byte).
 struct Records<'a> {
     buf: &'a [u8],
     reader: mcap::sans_io::LinearReader,
+    inner: std::collections::VecDeque<mcap::records::Record<'static>>,
+    failed: bool,
 }
 
 impl<'a> Records<'a> {
@@ -202,17 +207,59 @@ impl<'a> Records<'a> {
             reader: mcap::sans_io::LinearReader::new_with_options(
                 mcap::sans_io::LinearReaderOptions::default()
                     .with_skip_end_magic(true)
-                    .with_validate_chunk_crcs(true)
+                    .with_emit_chunks(true)
                     .with_record_length_limit(RECORD_LIMIT),
             ),
+            inner: Default::default(),
+            failed: false,
         }
+    }
+
+    /// The records of one chunk, decompressed with a bounded output and checked by CRC.
+    fn unpack(
+        header: &mcap::records::ChunkHeader,
+        data: &[u8],
+    ) -> Result<Vec<mcap::records::Record<'static>>, String> {
+        let n = usize::try_from(header.uncompressed_size)
+            .ok()
+            .filter(|&n| n <= RECORD_LIMIT)
+            .ok_or_else(|| {
+                format!(
+                    "a chunk claims {} bytes uncompressed",
+                    header.uncompressed_size
+                )
+            })?;
+        let raw = match header.compression.as_str() {
+            "" => data.to_vec(),
+            "zstd" => zstd::bulk::decompress(data, n)
+                .map_err(|e| format!("a zstd chunk does not decompress: {e}"))?,
+            other => return Err(format!("chunk compression `{other}` is not supported")),
+        };
+        if raw.len() != n {
+            return Err(format!(
+                "a chunk decompressed to {} bytes instead of {n}",
+                raw.len()
+            ));
+        }
+        if header.uncompressed_crc != 0 && crc32fast::hash(&raw) != header.uncompressed_crc {
+            return Err("a chunk fails its CRC check".into());
+        }
+        mcap::read::LinearReader::sans_magic(&raw)
+            .map(|r| r.map(|r| r.into_owned()).map_err(|e| e.to_string()))
+            .collect()
     }
 }
 
 impl Iterator for Records<'_> {
-    type Item = mcap::McapResult<mcap::records::Record<'static>>;
+    type Item = Result<mcap::records::Record<'static>, String>;
     fn next(&mut self) -> Option<Self::Item> {
         use mcap::sans_io::LinearReadEvent;
+        if let Some(r) = self.inner.pop_front() {
+            return Some(Ok(r));
+        }
+        if self.failed {
+            return None;
+        }
         while let Some(event) = self.reader.next_event() {
             match event {
                 Ok(LinearReadEvent::ReadRequest(need)) => {
@@ -222,9 +269,34 @@ impl Iterator for Records<'_> {
                     self.buf = &self.buf[len..];
                 }
                 Ok(LinearReadEvent::Record { data, opcode }) => {
-                    return Some(mcap::parse_record(opcode, data).map(|r| r.into_owned()));
+                    let rec = match mcap::parse_record(opcode, data) {
+                        Ok(r) => r.into_owned(),
+                        Err(e) => {
+                            self.failed = true;
+                            return Some(Err(e.to_string()));
+                        }
+                    };
+                    if let mcap::records::Record::Chunk { header, data } = &rec {
+                        match Self::unpack(header, data) {
+                            Ok(v) => {
+                                self.inner.extend(v);
+                                if let Some(r) = self.inner.pop_front() {
+                                    return Some(Ok(r));
+                                }
+                                continue;
+                            }
+                            Err(e) => {
+                                self.failed = true;
+                                return Some(Err(e));
+                            }
+                        }
+                    }
+                    return Some(Ok(rec));
                 }
-                Err(e) => return Some(Err(e)),
+                Err(e) => {
+                    self.failed = true;
+                    return Some(Err(e.to_string()));
+                }
             }
         }
         None
