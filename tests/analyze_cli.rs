@@ -1,19 +1,9 @@
 //! `gmlg analyze` end to end on small pile and silo runs, and its one-line errors.
 
 use std::path::Path;
-use std::process::Command;
 
-fn gmlg(args: &[&str]) -> (i32, String, String) {
-    let o = Command::new(env!("CARGO_BIN_EXE_gmlg"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        o.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&o.stdout).into(),
-        String::from_utf8_lossy(&o.stderr).into(),
-    )
-}
+mod common;
+use common::gmlg;
 
 fn tmp(name: &str) -> std::path::PathBuf {
     let d = std::env::temp_dir().join(format!("gmlg-analyze-{}-{name}", std::process::id()));

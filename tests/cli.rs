@@ -1,18 +1,7 @@
 //! The `gmlg` command line: exit codes, one-line errors, and the rules tools end to end.
 
-use std::process::Command;
-
-fn gmlg(args: &[&str]) -> (i32, String, String) {
-    let o = Command::new(env!("CARGO_BIN_EXE_gmlg"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        o.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&o.stdout).into(),
-        String::from_utf8_lossy(&o.stderr).into(),
-    )
-}
+mod common;
+use common::gmlg;
 
 #[test]
 fn gas_json_is_thread_independent_and_conserves_mass() {

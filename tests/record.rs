@@ -649,17 +649,8 @@ fn rrd_decodes_with_rerun_and_holds_the_entities() {
     assert!(timelines.contains("update") && timelines.contains("grain"));
 }
 
-fn gmlg(args: &[&str]) -> (i32, String, String) {
-    let o = std::process::Command::new(env!("CARGO_BIN_EXE_gmlg"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        o.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&o.stdout).into(),
-        String::from_utf8_lossy(&o.stderr).into(),
-    )
-}
+mod common;
+use common::gmlg;
 
 #[test]
 fn cli_records_a_pile_and_replays_converts_and_renders_it() {

@@ -115,12 +115,13 @@ pub mod class {
     ];
 }
 
-/// Classify every node (see [`class`]); `bulk` are support values from the support sweep.
-pub fn classify(w: &World, bulk: &[u8]) -> Vec<u8> {
+/// Classify every node (see [`class`]); `bulk` are support values from the support sweep
+/// (empty: no rest particle counts as bulk).
+pub fn classify(node: &[u8], hb: &[u8], bulk: &[u8]) -> Vec<u8> {
     use crate::ruleset::lattice::{CENTRE, FLUID, MOVERS};
-    (0..w.node.len())
+    (0..node.len())
         .map(|k| {
-            let (n, h) = (w.node[k], w.hb[k]);
+            let (n, h) = (node[k], hb[k]);
             if h & SOLID != 0 {
                 class::SOLID
             } else if h & SINK != 0 {
@@ -151,6 +152,28 @@ pub struct Frame {
     pub key: bool,
     /// Node classes, when a sink asked for them.
     pub classes: Option<Vec<u8>>,
+}
+
+impl Frame {
+    /// The frame of `w`; with `support = Some((rules, seed))` it carries node classes (one
+    /// support sweep).
+    pub fn capture(
+        w: &World,
+        grain: Option<u64>,
+        key: bool,
+        support: Option<(&Rules, u64)>,
+    ) -> Frame {
+        let classes = support.map(|(rules, seed)| {
+            let (bulk, _) = crate::step::support_now(w, rules, seed);
+            classify(&w.node, &w.hb, &bulk)
+        });
+        Frame {
+            snap: Snapshot::of(w),
+            grain,
+            key,
+            classes,
+        }
+    }
 }
 
 /// Per-update measurements (the metrics channel).
@@ -574,16 +597,13 @@ impl Observer for Recorder {
         {
             return;
         }
-        let classes = self.sinks.iter().any(|s| s.wants_classes()).then(|| {
-            let (bulk, _) = crate::step::support_now(w, &self.rules, self.seed);
-            classify(w, &bulk)
-        });
-        self.emit(Item::Frame(Box::new(Frame {
-            snap: Snapshot::of(w),
-            grain: self.grain,
-            key,
-            classes,
-        })));
+        let support = self
+            .sinks
+            .iter()
+            .any(|s| s.wants_classes())
+            .then_some((&self.rules, self.seed));
+        let f = Frame::capture(w, self.grain, key, support);
+        self.emit(Item::Frame(Box::new(f)));
     }
 
     fn after_step(&mut self, w: &World, st: &StepStats) {

@@ -2,7 +2,7 @@
 //! the recorded seed and rules, checked against every recorded state hash.
 
 use super::mcap_out::{METADATA_NAME, StateMsg, TOPIC_EVENTS, TOPIC_METRICS, TOPIC_STATE};
-use super::{Event, Frame, MAGIC, Meta, Metrics, SCHEMA_VERSION, Sink, Snapshot, classify};
+use super::{Event, Frame, MAGIC, Meta, Metrics, SCHEMA_VERSION, Sink, Snapshot};
 use crate::error::GmlgError;
 use crate::rules::Rules;
 use crate::ruleset::lattice::NodeState;
@@ -604,16 +604,12 @@ pub fn replay(
                       sinks: &mut [Box<dyn Sink>],
                       sum: &mut ReplaySummary|
      -> Result<(), GmlgError> {
-        let classes = wants_classes.then(|| {
-            let (bulk, _) = crate::step::support_now(w, rules, rec.meta.seed);
-            classify(w, &bulk)
-        });
-        let f = Frame {
-            snap: Snapshot::of(w),
+        let f = Frame::capture(
+            w,
             grain,
             key,
-            classes,
-        };
+            wants_classes.then_some((rules, rec.meta.seed)),
+        );
         let mut taken = false;
         for s in sinks.iter_mut() {
             if key || w.update.is_multiple_of(s.every()) {

@@ -97,25 +97,18 @@ pub fn node_points(f: &Frame) -> (Vec<[f32; 2]>, Vec<u16>, Vec<f32>) {
     let s = &f.snap;
     let xs = 3f32.sqrt() / 2.0;
     let (mut pos, mut ids, mut radii) = (Vec::new(), Vec::new(), Vec::new());
+    let fallback;
+    let classes = match &f.classes {
+        Some(c) => c,
+        None => {
+            fallback = super::classify(&s.node, &s.hb, &[]);
+            &fallback
+        }
+    };
     for i in 0..s.width {
         for j in 0..s.height {
             let k = i * s.height + j;
-            let c = f.classes.as_ref().map_or_else(
-                || {
-                    if s.hb[k] & crate::world::SOLID != 0 {
-                        class::SOLID
-                    } else if s.hb[k] & crate::world::SINK != 0 {
-                        class::SINK
-                    } else if s.node[k] & 0x3f != 0 {
-                        class::MOVING
-                    } else if s.node[k] & 0x40 != 0 || s.hb[k] & 0x3f != 0 {
-                        class::REST
-                    } else {
-                        class::EMPTY
-                    }
-                },
-                |v| v[k],
-            );
+            let c = classes[k];
             if c == class::EMPTY {
                 continue;
             }
