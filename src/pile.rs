@@ -116,15 +116,40 @@ pub fn activity(w: &World) -> (u64, u64, u64) {
 }
 
 pub fn potential(w: &World) -> u64 {
-    let mut u = 0;
-    for i in 0..w.width {
-        for j in 0..w.height {
-            let k = w.idx(i, j);
-            u += ((w.node[k] & 0x7f).count_ones() + (w.hb[k] & 0x3f).count_ones()) as u64
-                * w.level(i, j);
+    mass_potential(w).1
+}
+
+/// Mass and potential energy (sum of particle levels) of the lattice, in one pass.
+pub fn mass_potential(w: &World) -> (u64, u64) {
+    let (mut mass, mut u) = (0u64, 0u64);
+    for (i, (col_n, col_h)) in w
+        .node
+        .chunks_exact(w.height)
+        .zip(w.hb.chunks_exact(w.height))
+        .enumerate()
+    {
+        // Level of row j in column i: 2j + (i mod 2).
+        let (mut m, mut mj) = (0u64, 0u64);
+        for (j, (n, h)) in col_n.iter().zip(col_h).enumerate() {
+            let c = ((n & 0x7f).count_ones() + (h & 0x3f).count_ones()) as u64;
+            m += c;
+            mj += c * j as u64;
         }
+        mass += m;
+        u += 2 * mj + (i as u64 & 1) * m;
     }
-    u
+    debug_assert_eq!(u, {
+        let mut v = 0;
+        for i in 0..w.width {
+            for j in 0..w.height {
+                let k = w.idx(i, j);
+                v += ((w.node[k] & 0x7f).count_ones() + (w.hb[k] & 0x3f).count_ones()) as u64
+                    * w.level(i, j);
+            }
+        }
+        v
+    });
+    (mass, u)
 }
 
 /// The half-pile experiment.
@@ -205,8 +230,7 @@ impl Pile {
                 self.grains, self.world.height
             )));
         }
-        let (mass0, _, _) = activity(&self.world);
-        let u0 = potential(&self.world);
+        let (mass0, u0) = mass_potential(&self.world);
         let out0 = (self.world.outflow, self.world.outflow_potential);
         let level = self.world.level(DROP_COLUMN, j);
         obs.grain_start(label, true);
@@ -232,8 +256,7 @@ impl Pile {
                 break;
             }
         }
-        let (mass, _, _) = activity(&self.world);
-        let u1 = potential(&self.world);
+        let (mass, u1) = mass_potential(&self.world);
         let outflow = self.world.outflow - out0.0;
         let u_out = self.world.outflow_potential - out0.1;
         debug_assert_eq!(mass + outflow, mass0 + 1);

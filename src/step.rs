@@ -95,6 +95,27 @@ pub const B_LOOSE: u8 = 4;
 /// Mask of the bulk kinds (1 bulk, 2 perched).
 pub const B_BULK: u8 = 3;
 
+/// Support class of a lower neighbour from (solid, fluid flag, bulk kind): index
+/// `solid | fluid << 1 | kind << 2` (see `lattice::CLASS_NAMES`).
+const CLASS_LUT: [u8; 16] = {
+    let mut t = [0u8; 16];
+    let mut x = 0;
+    while x < 16 {
+        let (solid, f, kind) = (x & 1, ((x >> 1) & 1) as u8, x >> 2);
+        t[x] = if solid != 0 {
+            1
+        } else {
+            match kind {
+                0 => 0,
+                1 => 2 + f,
+                _ => 4 + f,
+            }
+        };
+        x += 1;
+    }
+    t
+};
+
 /// Support value of node (i, j) from its own state and its lower neighbours' values.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
@@ -113,6 +134,23 @@ fn support_of(
     let h = hb[k];
     if h & GEOM != 0 || (n & CENTRE == 0 && h & 0x3f == 0) {
         return B_NONE;
+    }
+    if i >= 1 && i + 1 < g.w && j >= 1 {
+        // Inner node: the three lower neighbours at fixed offsets.
+        let o = i & 1;
+        let cls = |q: usize| -> u8 {
+            CLASS_LUT[((hb[q] >> 6) & 1 | (node[q] >> 7) << 1 | (bulk[q] & B_BULK) << 2) as usize]
+        };
+        let idx = support_index(
+            n & FLUID != 0,
+            cls(k + g.h - 1 + o),
+            cls(k - 1),
+            cls(k - g.h - 1 + o),
+        );
+        return match rules.pick(&rules.support, idx, rng) as u8 {
+            0 => B_LOOSE,
+            b => b,
+        };
     }
     let class = |d: usize| -> u8 {
         match g.below(i, j, d) {
@@ -251,8 +289,23 @@ pub struct SupportScratch {
 }
 
 /// Context bits of node (i, j) from the lower neighbours (see `lattice::CTX_NAMES`).
-#[inline]
+#[inline(always)]
 fn context(g: Geo, node: &[u8], hb: &[u8], bulk: &[u8], i: usize, j: usize) -> u8 {
+    if i >= 1 && i + 1 < g.w && j >= 1 {
+        // Inner node: the three lower neighbours at fixed offsets.
+        let k = i * g.h + j;
+        let o = i & 1;
+        let sup = |q: usize| -> u8 { ((hb[q] & SOLID) >> 6) | (bulk[q] & B_BULK != 0) as u8 };
+        let s = k - 1;
+        let empty = (hb[s] & SOLID == 0 && node[s] & 0x7f == 0 && hb[s] & 0x3f == 0) as u8;
+        const { assert!(CTX_SUP_SE == 1 && CTX_SUP_S == 2 && CTX_SUP_SW == 4 && CTX_EMPTY_S == 8) };
+        return (sup(k + g.h - 1 + o) | sup(s) << 1) | sup(k - g.h - 1 + o) << 2 | empty << 3;
+    }
+    context_general(g, node, hb, bulk, i, j)
+}
+
+#[inline(never)]
+fn context_general(g: Geo, node: &[u8], hb: &[u8], bulk: &[u8], i: usize, j: usize) -> u8 {
     let sup = |d: usize| -> bool {
         match g.below(i, j, d) {
             Err(solid) => solid,
@@ -280,6 +333,7 @@ fn context(g: Geo, node: &[u8], hb: &[u8], bulk: &[u8], i: usize, j: usize) -> u
 }
 
 #[allow(clippy::too_many_arguments)]
+#[inline(never)]
 fn node_tile(
     g: Geo,
     rules: &Rules,
@@ -293,22 +347,16 @@ fn node_tile(
     mask: Option<&BlockMask>,
 ) {
     let ncols = out_n.len() / g.h;
-    tile_blocks(c0, ncols, g.h, mask, |i0, i1, j0, j1, state| {
-        if state != ON {
-            if state == RING {
-                // Static, but read by the bond stage of a neighbouring active block.
-                for i in i0..i1 {
-                    let (k, l) = (i * g.h, (i - c0) * g.h);
-                    out_n[l + j0..l + j1].copy_from_slice(&node[k + j0..k + j1]);
-                    out_h[l + j0..l + j1].copy_from_slice(&hb[k + j0..k + j1]);
-                }
-            }
-            return;
-        }
-        for i in i0..i1 {
-            for j in j0..j1 {
+    tile_segments(c0, ncols, g.h, mask, |i, ja, jb, state| {
+        if state == ON {
+            for j in ja..jb {
                 node_one(g, rules, node, hb, bulk, c0, out_n, out_h, rng, i, j);
             }
+        } else if state == RING {
+            // Static, but read by the bond stage of a neighbouring active block.
+            let (k, l) = (i * g.h, (i - c0) * g.h);
+            out_n[l + ja..l + jb].copy_from_slice(&node[k + ja..k + jb]);
+            out_h[l + ja..l + jb].copy_from_slice(&hb[k + ja..k + jb]);
         }
     });
 }
@@ -446,6 +494,7 @@ fn apply_side(o: &mut TileOut, i: usize, j: usize, d: usize, s: u32, fl: bool) {
 }
 
 #[allow(clippy::too_many_arguments)]
+#[inline(never)]
 fn bond_tile(
     g: Geo,
     rules: &Rules,
@@ -457,25 +506,243 @@ fn bond_tile(
     skip_empty: bool,
     mask: Option<&BlockMask>,
 ) {
-    let on = |i: usize, j: usize| mask.is_none_or(|m| m.on(i, j));
     // Carry over what propagation does not move: the centre rest particle, the flag, geometry.
     // Static blocks keep their bytes (the output buffer already holds them).
     let (c0, ncols) = (o.c0, o.ncols);
-    tile_blocks(c0, ncols, g.h, mask, |i0, i1, j0, j1, state| {
+    let mut segs = Vec::new();
+    tile_segments(c0, ncols, g.h, mask, |i, ja, jb, state| {
         if state == ON {
-            for i in i0..i1 {
-                for j in j0..j1 {
-                    let k = i * g.h + j;
-                    let l = (i - c0) * g.h + j;
-                    o.n[l] = mid_n[k] & (CENTRE | FLUID);
-                    o.h[l] = mid_h[k] & GEOM;
-                }
+            let (k, l) = (i * g.h, (i - c0) * g.h);
+            for (x, y) in o.n[l + ja..l + jb].iter_mut().zip(&mid_n[k + ja..k + jb]) {
+                *x = y & (CENTRE | FLUID);
             }
+            for (x, y) in o.h[l + ja..l + jb].iter_mut().zip(&mid_h[k + ja..k + jb]) {
+                *x = y & GEOM;
+            }
+            segs.push((i, ja, jb));
         }
     });
     for s in o.spill.iter_mut() {
         *s = [0, 0];
     }
+    let base = c0 * g.h;
+    for (i, ja, jb) in segs {
+        // Nodes whose six neighbours are on the lattice without wrapping and whose bonds in
+        // directions 0..2 end inside this tile take the fast path, the others the general
+        // one; both draw the same random numbers in the same order.
+        let col_fast = i >= 1 && i + 1 < g.w && i + 1 < c0 + ncols;
+        let (jlo, jhi) = if col_fast {
+            (ja.max(1), jb.min(g.h - 1))
+        } else {
+            (jb, jb)
+        };
+        let odd = i & 1;
+        let off = [1, g.h + odd, g.h + odd - 1];
+        let left_edge = i % BLOCK == 0;
+        for j in ja..jb {
+            if j >= jlo && j < jhi {
+                let x = i * g.h + j;
+                if mid_h[x] & SOLID == 0 {
+                    if let Some(m) = mask
+                        && (left_edge || j % BLOCK == 0 || j % BLOCK == BLOCK - 1)
+                    {
+                        // The three lower-side neighbours, on the lattice without wrapping.
+                        let up = j + odd;
+                        for (d, ni, nj) in [(3, i, j - 1), (4, i - 1, up - 1), (5, i - 1, up)] {
+                            if !m.on(ni, nj) {
+                                o.h[x - base] |= mid_h[x] & (1 << d);
+                            }
+                        }
+                    }
+                    bond_fast(rules, mid_n, mid_h, bulk, o, rng, skip_empty, x, base, off);
+                    continue;
+                }
+            }
+            bond_general(g, rules, mid_n, mid_h, bulk, o, rng, skip_empty, mask, i, j);
+        }
+    }
+}
+
+/// Active region: a bond that node (i, j) shares with a static neighbour (directions 3..5)
+/// holds no mover, so this side keeps its rest particle.
+#[inline(never)]
+fn keep_static_rests(g: Geo, m: &BlockMask, mid_h: &[u8], o: &mut TileOut, i: usize, j: usize) {
+    let x = i * g.h + j;
+    for d in 3..6 {
+        if let Some((ni, nj)) = g.nb(i, j, d)
+            && !m.on(ni, nj)
+        {
+            o.put(i, j, 0, mid_h[x] & (1 << d));
+        }
+    }
+}
+
+/// What one bond outcome code (6 bits) ORs into the two nodes of a bond in direction `d`:
+/// (X movers/flag, X half-bonds, Y movers/flag, Y half-bonds).
+const fn bond_apply_table() -> [[[u8; 4]; 64]; 3] {
+    let mut t = [[[0u8; 4]; 64]; 3];
+    let mut d = 0;
+    while d < 3 {
+        let mut c = 0;
+        while c < 64 {
+            let (xs, ys) = ((c & 3) as u8, ((c >> 2) & 3) as u8);
+            let (fx, fy) = (c & 16 != 0, c & 32 != 0);
+            let od = opp(d);
+            let e = &mut t[d][c];
+            if xs == SIDE_A {
+                e[0] |= 1 << od;
+            } else if xs == SIDE_R {
+                e[1] |= 1 << d;
+            }
+            if fx {
+                e[0] |= FLUID;
+            }
+            if ys == SIDE_A {
+                e[2] |= 1 << d;
+            } else if ys == SIDE_R {
+                e[3] |= 1 << od;
+            }
+            if fy {
+                e[2] |= FLUID;
+            }
+            c += 1;
+        }
+        d += 1;
+    }
+    t
+}
+static BOND_APPLY: [[[u8; 4]; 64]; 3] = bond_apply_table();
+
+/// The three bonds of an inner, non-solid node X (index `x`) in directions 0..2, whose
+/// neighbours lie at `x + off[d]` in the same tile.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn bond_fast(
+    rules: &Rules,
+    mid_n: &[u8],
+    mid_h: &[u8],
+    bulk: &[u8],
+    o: &mut TileOut,
+    rng: &mut Stream,
+    skip_empty: bool,
+    x: usize,
+    base: usize,
+    off: [usize; 3],
+) {
+    let (nx, hx) = (mid_n[x], mid_h[x]);
+    // Movers, and rest particles on half-bonds without a mover.
+    let (mx, rx) = (nx & MOVERS, hx & !nx & MOVERS);
+    let bx = 12 * (bulk[x] & B_BULK != 0) as usize;
+    let lx = x - base;
+    bond_fast_d::<0>(
+        rules,
+        mid_n,
+        mid_h,
+        bulk,
+        o,
+        rng,
+        skip_empty,
+        x + off[0],
+        base,
+        lx,
+        mx,
+        rx,
+        bx,
+    );
+    bond_fast_d::<1>(
+        rules,
+        mid_n,
+        mid_h,
+        bulk,
+        o,
+        rng,
+        skip_empty,
+        x + off[1],
+        base,
+        lx,
+        mx,
+        rx,
+        bx,
+    );
+    bond_fast_d::<2>(
+        rules,
+        mid_n,
+        mid_h,
+        bulk,
+        o,
+        rng,
+        skip_empty,
+        x + off[2],
+        base,
+        lx,
+        mx,
+        rx,
+        bx,
+    );
+}
+
+/// One bond of `bond_fast`: X (output index `lx`, movers `mx`, lone rests `rx`, bulk term
+/// `bx` of the bond index) and its neighbour at `y` in direction `D`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn bond_fast_d<const D: usize>(
+    rules: &Rules,
+    mid_n: &[u8],
+    mid_h: &[u8],
+    bulk: &[u8],
+    o: &mut TileOut,
+    rng: &mut Stream,
+    skip_empty: bool,
+    y: usize,
+    base: usize,
+    lx: usize,
+    mx: u8,
+    rx: u8,
+    bx: usize,
+) {
+    const { assert!(SIDE_M == 1 && SIDE_R == 2 && SIDE_W == 3 && SIDE_EMPTY == 0) };
+    let xs = (((mx >> D) & 1) | (((rx >> D) & 1) << 1)) as usize;
+    let (ny, hy) = (mid_n[y], mid_h[y]);
+    let od = opp(D);
+    let two_sided = hy & SOLID == 0;
+    let code = if two_sided {
+        let ys = (((ny >> od) & 1) | (((hy & !ny) >> od) & 1) << 1) as usize;
+        if xs | ys == 0 && skip_empty {
+            return;
+        }
+        let by = 24 * (bulk[y] & B_BULK != 0) as usize;
+        rules.pick(&rules.bond, xs + 3 * ys + bx + by, rng)
+    } else {
+        if xs == 0 && skip_empty {
+            return;
+        }
+        rules.pick(&rules.bond, xs + 3 * SIDE_W as usize + bx, rng)
+    };
+    let a = BOND_APPLY[D][(code & 63) as usize];
+    o.n[lx] |= a[0];
+    o.h[lx] |= a[1];
+    if two_sided {
+        let ly = y - base;
+        o.n[ly] |= a[2];
+        o.h[ly] |= a[3];
+    }
+}
+
+/// The bonds of node (i, j) in directions 0..2, and its walls, in the general case.
+#[allow(clippy::too_many_arguments)]
+fn bond_general(
+    g: Geo,
+    rules: &Rules,
+    mid_n: &[u8],
+    mid_h: &[u8],
+    bulk: &[u8],
+    o: &mut TileOut,
+    rng: &mut Stream,
+    skip_empty: bool,
+    mask: Option<&BlockMask>,
+    i: usize,
+    j: usize,
+) {
     let t = &rules.bond;
     let wall = |o: &mut TileOut, rng: &mut Stream, i: usize, j: usize, d: usize| {
         let k = i * g.h + j;
@@ -486,73 +753,52 @@ fn bond_tile(
         let code = rules.pick(t, bond_index(zs, SIDE_W, bulk[k] & B_BULK != 0, false), rng);
         apply_side(o, i, j, d, code & 3, code & 16 != 0);
     };
-    let mut blocks = Vec::new();
-    tile_blocks(c0, ncols, g.h, mask, |i0, i1, j0, j1, state| {
-        if state == ON {
-            blocks.push((i0, i1, j0, j1));
+    let x = i * g.h + j;
+    let xg = mid_h[x] & GEOM;
+    if let Some(m) = mask
+        && xg & SOLID == 0
+    {
+        // Bonds owned by a static neighbour hold no mover (static blocks border only
+        // blocks without movers): this side keeps its rest particle.
+        keep_static_rests(g, m, mid_h, o, i, j);
+    }
+    for d in 0..3 {
+        match g.nb(i, j, d) {
+            None => {
+                if xg == 0 || xg == SINK {
+                    wall(o, rng, i, j, d);
+                }
+            }
+            Some((ni, nj)) => {
+                let y = ni * g.h + nj;
+                let yg = mid_h[y] & GEOM;
+                if xg & SOLID != 0 {
+                    if yg & SOLID == 0 {
+                        wall(o, rng, ni, nj, opp(d));
+                    }
+                } else if yg & SOLID != 0 {
+                    wall(o, rng, i, j, d);
+                } else {
+                    let xs = side(mid_n[x], mid_h[x], d);
+                    let ys = side(mid_n[y], mid_h[y], opp(d));
+                    if xs == SIDE_EMPTY && ys == SIDE_EMPTY && skip_empty {
+                        continue;
+                    }
+                    let code = rules.pick(
+                        t,
+                        bond_index(xs, ys, bulk[x] & B_BULK != 0, bulk[y] & B_BULK != 0),
+                        rng,
+                    );
+                    apply_side(o, i, j, d, code & 3, code & 16 != 0);
+                    apply_side(o, ni, nj, opp(d), (code >> 2) & 3, code & 32 != 0);
+                }
+            }
         }
-    });
-    for (i0, i1, j0, j1) in blocks {
-        for i in i0..i1 {
-            for j in j0..j1 {
-                let x = i * g.h + j;
-                let xg = mid_h[x] & GEOM;
-                if mask.is_some() && xg & SOLID == 0 {
-                    // Bonds owned by a static neighbour hold no mover (static blocks border only
-                    // blocks without movers): this side keeps its rest particle.
-                    for d in 3..6 {
-                        if let Some((ni, nj)) = g.nb(i, j, d)
-                            && !on(ni, nj)
-                        {
-                            o.put(i, j, 0, mid_h[x] & (1 << d));
-                        }
-                    }
-                }
-                for d in 0..3 {
-                    match g.nb(i, j, d) {
-                        None => {
-                            if xg == 0 || xg == SINK {
-                                wall(o, rng, i, j, d);
-                            }
-                        }
-                        Some((ni, nj)) => {
-                            let y = ni * g.h + nj;
-                            let yg = mid_h[y] & GEOM;
-                            if xg & SOLID != 0 {
-                                if yg & SOLID == 0 {
-                                    wall(o, rng, ni, nj, opp(d));
-                                }
-                            } else if yg & SOLID != 0 {
-                                wall(o, rng, i, j, d);
-                            } else {
-                                let xs = side(mid_n[x], mid_h[x], d);
-                                let ys = side(mid_n[y], mid_h[y], opp(d));
-                                if xs == SIDE_EMPTY && ys == SIDE_EMPTY && skip_empty {
-                                    continue;
-                                }
-                                let code = rules.pick(
-                                    t,
-                                    bond_index(
-                                        xs,
-                                        ys,
-                                        bulk[x] & B_BULK != 0,
-                                        bulk[y] & B_BULK != 0,
-                                    ),
-                                    rng,
-                                );
-                                apply_side(o, i, j, d, code & 3, code & 16 != 0);
-                                apply_side(o, ni, nj, opp(d), (code >> 2) & 3, code & 32 != 0);
-                            }
-                        }
-                    }
-                }
-                if !g.periodic && xg & SOLID == 0 {
-                    for d in 3..6 {
-                        if g.nb(i, j, d).is_none() {
-                            wall(o, rng, i, j, d);
-                        }
-                    }
-                }
+    }
+    if !g.periodic && xg & SOLID == 0 {
+        for d in 3..6 {
+            if g.nb(i, j, d).is_none() {
+                wall(o, rng, i, j, d);
             }
         }
     }
@@ -563,32 +809,60 @@ const OFF: u8 = 0;
 const RING: u8 = 1;
 const ON: u8 = 2;
 
-/// Visit the blocks of a tile in the canonical order (block columns, then block rows); the
-/// node and bond stages sweep nodes block by block in this order, with or without a mask,
-/// so skipping static blocks leaves every random stream unchanged.
+/// Visit the nodes of a tile in the canonical order, as column segments with their mask
+/// state: traversal blocks of `TRAVERSE`² nodes (block columns, then block rows), in each
+/// column by column, and each column cut at the mask's block rows. The node and bond stages
+/// sweep nodes in this order, with or without a mask, so skipping static segments leaves
+/// every random stream unchanged (static nodes draw no random numbers).
 #[inline]
-fn tile_blocks(
+fn tile_segments(
     c0: usize,
     ncols: usize,
     h: usize,
     mask: Option<&BlockMask>,
-    mut f: impl FnMut(usize, usize, usize, usize, u8),
+    mut f: impl FnMut(usize, usize, usize, u8),
 ) {
+    const { assert!(TRAVERSE.is_multiple_of(BLOCK)) };
     let mut i0 = c0;
     while i0 < c0 + ncols {
-        let i1 = (i0 + BLOCK).min(c0 + ncols);
+        let i1 = (i0 + TRAVERSE).min(c0 + ncols);
         let mut j0 = 0;
         while j0 < h {
-            let j1 = (j0 + BLOCK).min(h);
-            f(i0, i1, j0, j1, mask.map_or(ON, |m| m.state(i0, j0)));
+            let j1 = (j0 + TRAVERSE).min(h);
+            match mask {
+                None => {
+                    for i in i0..i1 {
+                        f(i, j0, j1, ON)
+                    }
+                }
+                Some(m) => {
+                    if m.any_in(i0, i1, j0, j1) {
+                        for i in i0..i1 {
+                            let mut ja = j0;
+                            while ja < j1 {
+                                let jb = (ja + BLOCK).min(j1);
+                                let st = m.state(i, ja);
+                                if st != OFF {
+                                    f(i, ja, jb, st);
+                                }
+                                ja = jb;
+                            }
+                        }
+                    }
+                }
+            }
             j0 = j1;
         }
         i0 = i1;
     }
 }
 
+/// Side of the square blocks in which the node and bond stages visit nodes (fixes the order
+/// of the random draws).
+const TRAVERSE: usize = 8;
+
 /// Block size of the active-region bookkeeping (columns × rows).
-pub const BLOCK: usize = 8;
+pub const BLOCK: usize = 4;
 
 /// Which blocks an update processes: those holding movers, fluidized nodes or loose rest
 /// particles, and their neighbours.
@@ -601,6 +875,15 @@ impl BlockMask {
     #[inline(always)]
     fn state(&self, i: usize, j: usize) -> u8 {
         self.state[(i / BLOCK) * self.nby + j / BLOCK]
+    }
+    /// Whether any block meeting columns i0..i1 and rows j0..j1 is not OFF.
+    #[inline]
+    fn any_in(&self, i0: usize, i1: usize, j0: usize, j1: usize) -> bool {
+        (i0 / BLOCK..(i1 - 1) / BLOCK + 1).any(|bi| {
+            self.state[bi * self.nby + j0 / BLOCK..bi * self.nby + (j1 - 1) / BLOCK + 1]
+                .iter()
+                .any(|&s| s != OFF)
+        })
     }
     #[inline(always)]
     fn on(&self, i: usize, j: usize) -> bool {
@@ -632,13 +915,15 @@ fn scan_activity(w: &mut World) {
 
 /// Blocks to process: active ones and their neighbours (ON) and, around them, the static
 /// ring (RING) whose bytes the bond stage reads.
-fn block_mask(w: &World) -> (BlockMask, usize) {
+fn block_mask(w: &World) -> (BlockMask, Vec<usize>) {
     let (nbx, nby) = (w.width.div_ceil(BLOCK), w.height.div_ceil(BLOCK));
     let mut state = vec![OFF; nbx * nby];
-    let mark = |state: &mut Vec<u8>, bi: usize, bj: usize, r: isize, to: u8| {
-        for di in -r..=r {
-            for dj in -r..=r {
-                let (mut x, mut y) = (bi as isize + di, bj as isize + dj);
+    let mut on = Vec::new();
+    for (q, _) in w.block_act.iter().enumerate().filter(|(_, a)| **a) {
+        let (bi, bj) = ((q / nby) as isize, (q % nby) as isize);
+        for di in -2..=2isize {
+            for dj in -2..=2isize {
+                let (mut x, mut y) = (bi + di, bj + dj);
                 if w.periodic {
                     x = x.rem_euclid(nbx as isize);
                     y = y.rem_euclid(nby as isize);
@@ -646,21 +931,20 @@ fn block_mask(w: &World) -> (BlockMask, usize) {
                     continue;
                 }
                 let q = x as usize * nby + y as usize;
+                let to = if di.abs() <= 1 && dj.abs() <= 1 {
+                    ON
+                } else {
+                    RING
+                };
+                if to == ON && state[q] != ON {
+                    on.push(q);
+                }
                 state[q] = state[q].max(to);
             }
         }
-    };
-    for r in [(2, RING), (1, ON)] {
-        for bi in 0..nbx {
-            for bj in 0..nby {
-                if w.block_act[bi * nby + bj] {
-                    mark(&mut state, bi, bj, r.0, r.1);
-                }
-            }
-        }
     }
-    let count = state.iter().filter(|s| **s == ON).count();
-    (BlockMask { state, nby }, count)
+    on.sort_unstable();
+    (BlockMask { state, nby }, on)
 }
 
 /// Bring the bulk values up to date with the state (for update `w.update`): a full sweep, or
@@ -748,11 +1032,19 @@ pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
             w.block_act[(i / BLOCK) * nby + j / BLOCK] = true;
         }
     }
-    let (mask, blocks) = if w.active_region {
-        let (m, c) = block_mask(w);
-        (Some(m), c as u64)
+    let (mask, on_blocks) = if w.active_region {
+        let (m, on) = block_mask(w);
+        (Some(m), on)
     } else {
-        (None, 0)
+        (None, vec![])
+    };
+    let blocks = on_blocks.len() as u64;
+    let nby = g.h.div_ceil(BLOCK);
+    // Rows of each ON block, column by column.
+    let block_cols = |q: usize| {
+        let (bi, bj) = (q / nby, q % nby);
+        let (ja, jb) = (bj * BLOCK, ((bj + 1) * BLOCK).min(g.h));
+        (bi * BLOCK..((bi + 1) * BLOCK).min(g.w)).map(move |i| (i * g.h + ja, i * g.h + jb))
     };
     let sc = &mut w.scratch;
     if sc.mid_node.len() != n {
@@ -768,18 +1060,10 @@ pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
             sc.prev_node = vec![0; n];
             sc.prev_hb = vec![0; n];
         }
-        if let Some(m) = &mask {
-            for bi in 0..g.w.div_ceil(BLOCK) {
-                for bj in 0..g.h.div_ceil(BLOCK) {
-                    if m.state[bi * m.nby + bj] == ON {
-                        for i in bi * BLOCK..((bi + 1) * BLOCK).min(g.w) {
-                            let (a, b) =
-                                (i * g.h + bj * BLOCK, i * g.h + ((bj + 1) * BLOCK).min(g.h));
-                            sc.prev_node[a..b].copy_from_slice(&w.node[a..b]);
-                            sc.prev_hb[a..b].copy_from_slice(&w.hb[a..b]);
-                        }
-                    }
-                }
+        for &q in &on_blocks {
+            for (a, b) in block_cols(q) {
+                sc.prev_node[a..b].copy_from_slice(&w.node[a..b]);
+                sc.prev_hb[a..b].copy_from_slice(&w.hb[a..b]);
             }
         }
     }
@@ -871,19 +1155,11 @@ pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
     w.outflow_potential += out.outflow_potential;
     w.update += 1;
     // Nodes that changed, for the incremental support of the next update.
-    let on_blocks: Vec<(usize, usize)> = match &mask {
-        Some(m) => (0..g.w.div_ceil(BLOCK))
-            .flat_map(|bi| (0..g.h.div_ceil(BLOCK)).map(move |bj| (bi, bj)))
-            .filter(|&(bi, bj)| m.state[bi * m.nby + bj] == ON)
-            .collect(),
-        None => vec![],
-    };
     if mask.is_some() {
         let sc = &w.scratch;
-        for &(bi, bj) in &on_blocks {
-            for i in bi * BLOCK..((bi + 1) * BLOCK).min(g.w) {
-                for j in bj * BLOCK..((bj + 1) * BLOCK).min(g.h) {
-                    let k = i * g.h + j;
+        for &q in &on_blocks {
+            for (a, b) in block_cols(q) {
+                for k in a..b {
                     if w.node[k] != sc.prev_node[k] || w.hb[k] != sc.prev_hb[k] {
                         w.dirty.push(k);
                     }
@@ -897,19 +1173,17 @@ pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
     out.loose = ensure_support(w, rules, seed);
     // Movers, fluidized nodes, and the activity of the blocks for the next update.
     if mask.is_some() && w.act_valid {
-        let nby = g.h.div_ceil(BLOCK);
-        for &(bi, bj) in &on_blocks {
+        for &q in &on_blocks {
             let mut act = false;
-            for i in bi * BLOCK..((bi + 1) * BLOCK).min(g.w) {
-                for j in bj * BLOCK..((bj + 1) * BLOCK).min(g.h) {
-                    let k = i * g.h + j;
+            for (a, b) in block_cols(q) {
+                for k in a..b {
                     let nk = w.node[k];
                     out.movers += (nk & MOVERS).count_ones() as u64;
                     out.fluid += (nk >> 7) as u64;
                     act |= lively(nk, w.scratch.bulk[k]);
                 }
             }
-            w.block_act[bi * nby + bj] = act;
+            w.block_act[q] = act;
         }
         for k in std::mem::take(&mut w.newly_loose) {
             let (i, j) = (k / g.h, k % g.h);
