@@ -76,32 +76,42 @@ pub fn gas_msups(n: usize, threads: usize, reps: usize, steps: u64) -> Stat {
     Stat::of(&mut v)
 }
 
-/// Quasi-static pile, grains per second (after `warm` grains), active region or full updates.
-pub fn pile_gps(size: usize, full: bool, warm: u64, grains: u64, reps: usize) -> Stat {
+/// Grains a bench pile of size L is warmed with before it is measured: about its stationary
+/// mass at p_mu = 0.34 (≈ 0.8·L² grains at L = 48, `docs/CALIBRATION.md`), so that the measured
+/// grains fall on a grown, quasi-static pile and set off its avalanches.
+pub fn pile_warm_grains(size: usize) -> u64 {
+    (0.8 * (size * size) as f64) as u64
+}
+
+/// Quasi-static pile, grains per second, with active-region updating and with full updates:
+/// one pile is warmed with `warm` grains (active region; both modes give the same state), then
+/// each repetition drops the same `grains` grains on a copy of it in each mode.
+pub fn pile_gps(size: usize, warm: u64, grains: u64, reps: usize) -> (Stat, Stat) {
     let rules = Rules::builtin(Params {
         p_k: 0.5,
         p_mu: 0.34,
         p_g: 0.1,
     })
     .expect("rules");
-    let mut p = Pile::new(PileConfig {
-        full_updates: full,
-        ..PileConfig::new(size, 1)
-    })
-    .expect("pile");
+    let mut p = Pile::new(PileConfig::new(size, 1)).expect("pile");
     for _ in 0..warm {
         let _ = p.drop_grain(&rules);
     }
-    let mut v: Vec<f64> = (0..reps)
-        .map(|_| {
-            let t = Instant::now();
-            for _ in 0..grains {
-                let _ = p.drop_grain(&rules);
-            }
-            grains as f64 / t.elapsed().as_secs_f64()
-        })
-        .collect();
-    Stat::of(&mut v)
+    let run = |active: bool| {
+        let mut v: Vec<f64> = (0..reps)
+            .map(|_| {
+                let mut q = p.clone();
+                q.set_active_region(active);
+                let t = Instant::now();
+                for _ in 0..grains {
+                    let _ = q.drop_grain(&rules);
+                }
+                grains as f64 / t.elapsed().as_secs_f64()
+            })
+            .collect();
+        Stat::of(&mut v)
+    };
+    (run(true), run(false))
 }
 
 /// The table lookup alone: million collision-table picks per second.

@@ -869,19 +869,20 @@ fn bench(a: BenchArgs) -> Result<()> {
         lookup_mps(a.reps),
     );
     for l in [24usize, 48, 80] {
+        let (act, full) = pile_gps(l, pile_warm_grains(l), 100, a.reps.min(3));
         push(
             &mut rows,
             format!("pile L={l} active region"),
             "grains/s",
             1,
-            pile_gps(l, false, 1500, 300, a.reps.min(3)),
+            act,
         );
         push(
             &mut rows,
             format!("pile L={l} full updates"),
             "grains/s",
             1,
-            pile_gps(l, true, 1500, 60, a.reps.min(3)),
+            full,
         );
     }
     if let Some(dir) = &a.baseline {

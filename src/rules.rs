@@ -47,24 +47,83 @@ impl Params {
 /// One family's table ready for lookups.
 #[derive(Clone)]
 pub struct Lookup {
+    /// `DET | outcome`, `INVALID`, or an offset into `prog`.
     pub entries: Vec<u32>,
+    /// The random entries, resolved for one set of parameter values: at an entry's offset,
+    /// the number of branches m ≥ 1, then for each of the first m − 1 branches its
+    /// cumulative threshold (out of 2^32), its outcome count n and the n outcomes, and for
+    /// the last branch (taken when no threshold is passed) n and the n outcomes. Branches of
+    /// probability zero are left out.
     pub prog: Vec<u32>,
     /// Base offset of the table for each full 4-bit context value.
     pub ctx_base: [u32; 16],
 }
 
 impl Lookup {
-    fn new(f: &FamilyTable) -> Lookup {
+    fn new(f: &FamilyTable, thr: &[u64]) -> Lookup {
         let mut ctx_base = [0u32; 16];
         for (c, b) in ctx_base.iter_mut().enumerate() {
             *b = (f.ctx_index(c as u8) * NODE_INPUTS) as u32;
         }
+        let mut prog = Vec::new();
+        let mut done = std::collections::HashMap::new();
+        let entries: Vec<u32> = f
+            .entries
+            .iter()
+            .map(|&e| {
+                if e & DET != 0 {
+                    return e;
+                }
+                *done
+                    .entry(e)
+                    .or_insert_with(|| resolve(&f.prog, e as usize, thr, &mut prog))
+            })
+            .collect();
         Lookup {
-            entries: f.entries.clone(),
-            prog: f.prog.clone(),
+            entries,
+            prog,
             ctx_base,
         }
     }
+}
+
+/// Resolve the branch program at `off` of a family's `prog` (branch count, then per branch a
+/// header `expression | n << 16` and n outcomes) for thresholds `thr` into `out` (format of
+/// `Lookup::prog`); returns its offset. The choice it gives for a random draw is the one the
+/// program gives: the first branch of non-zero probability whose cumulative threshold exceeds
+/// the draw, else the last branch of non-zero probability, else the first branch.
+fn resolve(src: &[u32], mut off: usize, thr: &[u64], out: &mut Vec<u32>) -> u32 {
+    let nb = src[off] as usize;
+    off += 1;
+    let mut kept: Vec<(u64, &[u32])> = Vec::new();
+    let mut first: Option<&[u32]> = None;
+    let mut cum = 0u64;
+    for _ in 0..nb {
+        let h = src[off];
+        let n = (h >> 16) as usize;
+        let outs = &src[off + 1..off + 1 + n];
+        first.get_or_insert(outs);
+        let t = thr[(h & 0xffff) as usize];
+        if t > 0 && kept.last().is_none_or(|&(c, _)| c < ONE) {
+            cum += t;
+            kept.push((cum, outs));
+        }
+        off += 1 + n;
+    }
+    if kept.is_empty() {
+        kept.push((ONE, first.expect("a branch program has a branch")));
+    }
+    let at = out.len() as u32;
+    out.push(kept.len() as u32);
+    let m = kept.len();
+    for (b, (c, outs)) in kept.into_iter().enumerate() {
+        if b + 1 < m {
+            out.push(c as u32);
+        }
+        out.push(outs.len() as u32);
+        out.extend_from_slice(outs);
+    }
+    at
 }
 
 /// A table set with thresholds for one set of parameter values.
@@ -98,11 +157,11 @@ impl Rules {
             .collect::<Vec<_>>();
         let persist_thr = thr[set.persist as usize];
         Ok(Rules {
-            collision: Lookup::new(&set.collision),
-            friction: Lookup::new(&set.friction),
-            gravity: Lookup::new(&set.gravity),
-            bond: Lookup::new(&set.bond),
-            support: Lookup::new(&set.support),
+            collision: Lookup::new(&set.collision, &thr),
+            friction: Lookup::new(&set.friction, &thr),
+            gravity: Lookup::new(&set.gravity, &thr),
+            bond: Lookup::new(&set.bond, &thr),
+            support: Lookup::new(&set.support, &thr),
             friction_ctx: !set.friction.ctx_bits.is_empty(),
             gravity_ctx: !set.gravity.ctx_bits.is_empty(),
             set,
@@ -145,27 +204,19 @@ impl Rules {
     #[inline]
     fn pick_prog(&self, prog: &[u32], mut off: usize, rng: &mut Stream) -> u32 {
         let r = rng.next_u64();
-        let hi = r >> 32;
+        let hi = (r >> 32) as u32;
         let lo = r & 0xffff_ffff;
-        let nb = prog[off] as usize;
+        let m = prog[off];
         off += 1;
-        let mut cum = 0u64;
-        let mut last = off;
-        for _ in 0..nb {
-            let h = prog[off];
-            let t = self.thr[(h & 0xffff) as usize];
-            let n = (h >> 16) as u64;
-            if t > 0 {
-                cum += t;
-                last = off;
-                if hi < cum {
-                    return prog[off + 1 + ((lo * n) >> 32) as usize];
-                }
+        for _ in 1..m {
+            let (c, n) = (prog[off], prog[off + 1] as u64);
+            if hi < c {
+                return prog[off + 2 + ((lo * n) >> 32) as usize];
             }
-            off += 1 + n as usize;
+            off += 2 + n as usize;
         }
-        let n = (prog[last] >> 16) as u64;
-        prog[last + 1 + ((lo * n) >> 32) as usize]
+        let n = prog[off] as u64;
+        prog[off + 1 + ((lo * n) >> 32) as usize]
     }
 
     /// Whether bonds with both sides empty (or empty against a wall) can be skipped: true

@@ -7,6 +7,7 @@ use crate::rules::Rules;
 use crate::ruleset::lattice::*;
 use crate::world::{GEOM, SINK, SOLID, TILE_COLS, World};
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicU8, Ordering::Relaxed};
 use std::time::Instant;
 
 /// Wall-clock time spent per stage (seconds), accumulated over updates.
@@ -116,14 +117,31 @@ const CLASS_LUT: [u8; 16] = {
     t
 };
 
+/// Read access to bulk values: a plain slice, or shared cells in the parallel sweep.
+trait BulkView {
+    fn at(&self, k: usize) -> u8;
+}
+impl BulkView for [u8] {
+    #[inline(always)]
+    fn at(&self, k: usize) -> u8 {
+        self[k]
+    }
+}
+impl BulkView for [AtomicU8] {
+    #[inline(always)]
+    fn at(&self, k: usize) -> u8 {
+        self[k].load(Relaxed)
+    }
+}
+
 /// Support value of node (i, j) from its own state and its lower neighbours' values.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn support_of(
+fn support_of<B: BulkView + ?Sized>(
     g: Geo,
     node: &[u8],
     hb: &[u8],
-    bulk: &[u8],
+    bulk: &B,
     rules: &Rules,
     rng: &mut Stream,
     i: usize,
@@ -139,7 +157,8 @@ fn support_of(
         // Inner node: the three lower neighbours at fixed offsets.
         let o = i & 1;
         let cls = |q: usize| -> u8 {
-            CLASS_LUT[((hb[q] >> 6) & 1 | (node[q] >> 7) << 1 | (bulk[q] & B_BULK) << 2) as usize]
+            CLASS_LUT
+                [((hb[q] >> 6) & 1 | (node[q] >> 7) << 1 | (bulk.at(q) & B_BULK) << 2) as usize]
         };
         let idx = support_index(
             n & FLUID != 0,
@@ -161,7 +180,7 @@ fn support_of(
                     1
                 } else {
                     let f = (node[q] >> 7) & 1;
-                    match bulk[q] & B_BULK {
+                    match bulk.at(q) & B_BULK {
                         0 => 0,
                         1 => 2 + f,
                         _ => 4 + f,
@@ -200,6 +219,130 @@ fn support_sweep(
         }
     }
     loose
+}
+
+/// Levels per band of the parallel support sweep.
+const SWEEP_BAND: usize = 64;
+
+/// How many column strips the support sweep uses here (1: serial). Only deterministic
+/// support tables, whose result does not depend on the order, are swept in parallel.
+fn sweep_strips(g: Geo, rules: &Rules) -> usize {
+    let threads = rayon::current_num_threads();
+    if threads < 2 || !rules.support_deterministic() {
+        return 1;
+    }
+    threads.min(g.w / (2 * SWEEP_BAND)).max(1)
+}
+
+/// The nodes of level `l` (level = 2j + i mod 2) in columns lo..hi (taken modulo the width).
+#[allow(clippy::too_many_arguments)]
+fn sweep_level(
+    g: Geo,
+    node: &[u8],
+    hb: &[u8],
+    cells: &[AtomicU8],
+    rules: &Rules,
+    rng: &mut Stream,
+    l: usize,
+    lo: usize,
+    hi: usize,
+) -> u64 {
+    let p = l & 1;
+    let j = (l - p) / 2;
+    if j >= g.h {
+        return 0;
+    }
+    let mut loose = 0;
+    let mut c = lo + ((lo & 1) ^ p);
+    while c < hi {
+        let i = if c >= g.w { c - g.w } else { c };
+        let b = support_of(g, node, hb, cells, rules, rng, i, j);
+        cells[i * g.h + j].store(b, Relaxed);
+        loose += (b == B_LOOSE) as u64;
+        c += 2;
+    }
+    loose
+}
+
+/// Support sweep over `strips` column strips in parallel, for deterministic support tables:
+/// bands of `SWEEP_BAND` levels, each first as one trapezoid per strip (narrowing by a column
+/// per level, so that it needs nothing from its neighbours' band), then as one triangle per
+/// seam between strips. A node depends only on nodes one level below and at most one column
+/// away, so every node finds its lower neighbours done; the values equal the serial sweep's.
+fn support_sweep_parallel(
+    g: Geo,
+    node: &[u8],
+    hb: &[u8],
+    bulk: &mut [u8],
+    rules: &Rules,
+    strips: usize,
+) -> u64 {
+    assert!(strips >= 2 && g.w >= 2 * SWEEP_BAND * strips);
+    // SAFETY: AtomicU8 has the size and alignment of u8, and `bulk` is borrowed exclusively
+    // for the lifetime of `cells`.
+    let cells: &[AtomicU8] = unsafe { &*(bulk as *mut [u8] as *const [AtomicU8]) };
+    let bounds: Vec<usize> = (0..=strips).map(|s| s * g.w / strips).collect();
+    // Column of each seam: between strips, and (periodic) across the lattice's edge at 0 ≡ w.
+    let seams: Vec<usize> = if g.periodic {
+        (0..strips)
+            .map(|s| if s == 0 { g.w } else { bounds[s] })
+            .collect()
+    } else {
+        bounds[1..strips].to_vec()
+    };
+    let levels = 2 * g.h;
+    let mut loose = 0;
+    let mut l0 = 0;
+    while l0 < levels {
+        let band = SWEEP_BAND.min(levels - l0);
+        loose += (0..strips)
+            .into_par_iter()
+            .map(|s| {
+                let mut rng = stream(0, 0, 0, 0);
+                let (a, b) = (bounds[s], bounds[s + 1]);
+                let left = g.periodic || s > 0;
+                let right = g.periodic || s + 1 < strips;
+                (0..band)
+                    .map(|t| {
+                        let lo = a + if left { t } else { 0 };
+                        let hi = b - if right { t } else { 0 };
+                        sweep_level(g, node, hb, cells, rules, &mut rng, l0 + t, lo, hi)
+                    })
+                    .sum::<u64>()
+            })
+            .sum::<u64>();
+        loose += seams
+            .par_iter()
+            .map(|&c| {
+                let mut rng = stream(0, 0, 0, 0);
+                (1..band)
+                    .map(|t| sweep_level(g, node, hb, cells, rules, &mut rng, l0 + t, c - t, c + t))
+                    .sum::<u64>()
+            })
+            .sum::<u64>();
+        l0 += band;
+    }
+    loose
+}
+
+/// The full support sweep: in parallel strips when `sweep_strips` allows, else serial with
+/// the stream of update `update`.
+fn support_full(
+    g: Geo,
+    node: &[u8],
+    hb: &[u8],
+    bulk: &mut [u8],
+    rules: &Rules,
+    seed: u64,
+    update: u64,
+) -> u64 {
+    let strips = sweep_strips(g, rules);
+    if strips >= 2 {
+        support_sweep_parallel(g, node, hb, bulk, rules, strips)
+    } else {
+        let mut srng = stream(seed, update, 0, 0);
+        support_sweep(g, node, hb, bulk, rules, &mut srng)
+    }
 }
 
 /// Incremental support (deterministic support tables only): re-evaluate the dirty nodes and,
@@ -983,8 +1126,7 @@ pub fn ensure_support(w: &mut World, rules: &Rules, seed: u64) -> u64 {
         w.dirty = dirty;
         w.dirty.clear();
     } else {
-        let mut srng = stream(seed, w.update, 0, 0);
-        w.loose = support_sweep(g, &w.node, &w.hb, &mut sc.bulk, rules, &mut srng);
+        w.loose = support_full(g, &w.node, &w.hb, &mut sc.bulk, rules, seed, w.update);
         w.dirty.clear();
         w.all_dirty = false;
         w.act_valid = false;
@@ -1213,7 +1355,6 @@ pub fn support_now(w: &World, rules: &Rules, seed: u64) -> (Vec<u8>, u64) {
         periodic: w.periodic,
     };
     let mut bulk = vec![0u8; w.node.len()];
-    let mut srng = stream(seed, w.update, 0, 0);
-    let loose = support_sweep(g, &w.node, &w.hb, &mut bulk, rules, &mut srng);
+    let loose = support_full(g, &w.node, &w.hb, &mut bulk, rules, seed, w.update);
     (bulk, loose)
 }

@@ -257,3 +257,99 @@ fn tables_footprint_is_pinned() {
     let bytes = t.to_bytes().len();
     assert!(bytes < 1 << 20, "tables grew to {bytes} bytes");
 }
+
+/// Lattices wide enough for the parallel support sweep (column strips of ≥ 128): the sweep
+/// from scratch gives the serial bulk values on 2 and 3 threads, and runs give the same hash,
+/// closed (a settling pile with bulk) and periodic.
+#[test]
+fn parallel_support_sweep_gives_the_serial_result() {
+    let r = rules(0.5, 0.5, 0.2);
+    assert!(r.support_deterministic(), "the parallel sweep needs a certain support table");
+    for periodic in [false, true] {
+        let run = |threads: usize| {
+            let mut w = if periodic {
+                World::new(400, 60, true).unwrap()
+            } else {
+                World::closed_box(390, 70).unwrap()
+            };
+            w.fill_random(0.3, 0.3, 7).unwrap();
+            pool(threads).install(|| {
+                for _ in 0..60 {
+                    step(&mut w, &r, 9);
+                }
+            });
+            w
+        };
+        let w = run(1);
+        let serial = pool(1).install(|| gmlg::step::support_now(&w, &r, 9));
+        let bulk = serial.0.iter().filter(|&&b| b & gmlg::step::B_BULK != 0).count();
+        assert!(bulk > 200 || periodic, "only {bulk} bulk nodes");
+        for threads in [2, 3] {
+            let par = pool(threads).install(|| gmlg::step::support_now(&w, &r, 9));
+            assert!(serial == par, "periodic={periodic}, {threads} threads");
+            assert_eq!(w.state_hash(), run(threads).state_hash());
+        }
+    }
+}
+
+/// The resolved branch programs of `Rules` choose, for every random draw, what the expanded
+/// tables' programs choose (first branch of non-zero probability whose cumulative threshold
+/// exceeds the draw, else the last such branch, else the first branch), also at parameter
+/// values that zero some branches or make one certain.
+#[test]
+fn resolved_branch_programs_choose_as_the_table_programs() {
+    use gmlg::ruleset::tables::DET;
+    for (p_k, p_mu, p_g) in [
+        (0.5, 0.34, 0.2),
+        (0.0, 1.0, 0.1),
+        (1.0, 0.0, 1.0),
+        (0.3, 0.7, 0.0),
+    ] {
+        let r = rules(p_k, p_mu, p_g);
+        let fams = [
+            (&r.set.collision, &r.collision),
+            (&r.set.friction, &r.friction),
+            (&r.set.gravity, &r.gravity),
+            (&r.set.bond, &r.bond),
+            (&r.set.support, &r.support),
+        ];
+        let mut rng = gmlg::rng::stream(3, 0, 0, 0);
+        let mut checked = 0;
+        for (table, lookup) in fams {
+            for (idx, &e) in table.entries.iter().enumerate() {
+                if e & DET != 0 {
+                    continue;
+                }
+                for _ in 0..20 {
+                    let draw = gmlg::rng::Stream(rng.0.clone()).next_u64();
+                    let (hi, lo) = (draw >> 32, draw & 0xffff_ffff);
+                    let prog = &table.prog;
+                    let mut off = e as usize;
+                    let nb = prog[off] as usize;
+                    off += 1;
+                    let (mut cum, mut last, mut want) = (0u64, off, None);
+                    for _ in 0..nb {
+                        let h = prog[off];
+                        let (t, n) = (r.thr[(h & 0xffff) as usize], (h >> 16) as u64);
+                        if t > 0 {
+                            cum += t;
+                            last = off;
+                            if hi < cum {
+                                want = Some(prog[off + 1 + ((lo * n) >> 32) as usize]);
+                                break;
+                            }
+                        }
+                        off += 1 + n as usize;
+                    }
+                    let want = want.unwrap_or_else(|| {
+                        let n = (prog[last] >> 16) as u64;
+                        prog[last + 1 + ((lo * n) >> 32) as usize]
+                    });
+                    assert_eq!(r.pick(lookup, idx, &mut rng), want, "entry {idx}");
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked > 1000, "only {checked} random picks checked");
+    }
+}
