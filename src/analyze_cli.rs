@@ -59,6 +59,19 @@ pub(crate) struct AnalyzeArgs {
     /// γ held fixed in the second stretched-exponential fit (paper: 0.34).
     #[arg(long, default_value_t = 0.34)]
     gamma: f64,
+    /// Which lifetime T the lifetime figure and fits use: `injection` (column `lifetime`,
+    /// updates from injection, MODEL.md §8) or `contact` (column `lifetime_contact`, from the
+    /// first disturbance of the pile: the grain's free fall left out; needs grains.csv files
+    /// written with that column).
+    #[arg(long, value_enum, default_value_t = LifetimeFrom::Injection)]
+    lifetime_from: LifetimeFrom,
+}
+
+/// The origin of the lifetime T (`--lifetime-from`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum LifetimeFrom {
+    Injection,
+    Contact,
 }
 
 /// One pile run.
@@ -81,6 +94,8 @@ struct SiloRun {
 
 #[derive(Default)]
 struct Inputs {
+    /// Read the lifetime from the `lifetime_contact` column instead of `lifetime`.
+    contact: bool,
     piles: Vec<PileRun>,
     silos: Vec<SiloRun>,
     sources: Vec<Value>,
@@ -96,19 +111,41 @@ fn read_json(p: &Path) -> Result<Value, String> {
 }
 
 /// grains.csv (with `lead` leading columns, e.g. task,run,seed): the runs, split by the first
-/// leading column when there is one.
-fn parse_grains(p: &Path, lead: &[&str]) -> Result<Vec<[Vec<f64>; 4]>, String> {
+/// leading column when there is one. The lifetime is column `lifetime`, or `lifetime_contact`
+/// when `contact` is set (an error for files written before that column).
+fn parse_grains(p: &Path, lead: &[&str], contact: bool) -> Result<Vec<[Vec<f64>; 4]>, String> {
     let text = read(p)?;
     let mut lines = text.lines();
-    let want = if lead.is_empty() {
-        GrainRecord::CSV_HEADER.to_string()
-    } else {
-        format!("{},{}", lead.join(","), GrainRecord::CSV_HEADER)
+    let with_lead = |h: &str| {
+        if lead.is_empty() {
+            h.to_string()
+        } else {
+            format!("{},{}", lead.join(","), h)
+        }
     };
-    if lines.next().map(str::trim_end) != Some(want.as_str()) {
+    let (want, old) = (
+        with_lead(GrainRecord::CSV_HEADER),
+        with_lead(GrainRecord::CSV_HEADER_V1),
+    );
+    let head = lines.next().map(str::trim_end);
+    if head != Some(want.as_str()) && head != Some(old.as_str()) {
         return Err(format!("{}:1: expected the header {want}", p.display()));
     }
-    let ncol = want.split(',').count();
+    let head = head.unwrap_or_default();
+    let ncol = head.split(',').count();
+    let o = lead.len();
+    let life_col = if contact {
+        head.split(',')
+            .position(|h| h == "lifetime_contact")
+            .ok_or_else(|| {
+                format!(
+                    "{}:1: no lifetime_contact column (written before it existed), needed by --lifetime-from contact",
+                    p.display()
+                )
+            })?
+    } else {
+        o + 2
+    };
     let mut runs: Vec<[Vec<f64>; 4]> = vec![];
     let mut last_key: Option<String> = None;
     for (i, l) in lines.enumerate() {
@@ -139,7 +176,6 @@ fn parse_grains(p: &Path, lead: &[&str]) -> Result<Vec<[Vec<f64>; 4]>, String> {
                     )
                 })
         };
-        let o = lead.len();
         let key = if lead.is_empty() {
             String::new()
         } else {
@@ -151,7 +187,7 @@ fn parse_grains(p: &Path, lead: &[&str]) -> Result<Vec<[Vec<f64>; 4]>, String> {
         }
         let r = runs.last_mut().expect("run");
         r[0].push(num(o + 1)?);
-        r[1].push(num(o + 2)?);
+        r[1].push(num(life_col)?);
         r[2].push(num(o + 3)?);
         r[3].push(num(o + 4)?);
     }
@@ -183,7 +219,7 @@ fn load(dir: &Path, inp: &mut Inputs) -> Result<(), String> {
         let p_mu = rj["params"]["p_mu"]
             .as_f64()
             .ok_or_else(|| format!("{}: no params.p_mu", dir.join("run.json").display()))?;
-        for r in parse_grains(&dir.join("grains.csv"), &[])? {
+        for r in parse_grains(&dir.join("grains.csv"), &[], inp.contact)? {
             inp.piles.push(pile_run(size as usize, p_mu, r));
         }
         inp.sources.push(
@@ -238,9 +274,11 @@ fn load(dir: &Path, inp: &mut Inputs) -> Result<(), String> {
             match g["kind"].as_str() {
                 Some("pile") => {
                     let size = g["size"].as_u64().unwrap_or(0) as usize;
-                    for r in
-                        parse_grains(&m.join(name).join("grains.csv"), &["task", "run", "seed"])?
-                    {
+                    for r in parse_grains(
+                        &m.join(name).join("grains.csv"),
+                        &["task", "run", "seed"],
+                        inp.contact,
+                    )? {
                         inp.piles.push(pile_run(size, p_mu, r));
                     }
                 }
@@ -654,7 +692,10 @@ pub(crate) fn run(a: AnalyzeArgs) -> Result<()> {
         parse_range(&a.m_range, "--m-range"),
         parse_range(&a.e_range, "--e-range"),
     );
-    let mut inp = Inputs::default();
+    let mut inp = Inputs {
+        contact: a.lifetime_from == LifetimeFrom::Contact,
+        ..Default::default()
+    };
     for d in &a.dirs {
         if let Err(e) = load(d, &mut inp) {
             usage(e);
@@ -676,6 +717,15 @@ pub(crate) fn run(a: AnalyzeArgs) -> Result<()> {
     let mut j = serde_json::Map::new();
     j.insert("gmlg_version".into(), gmlg::VERSION.into());
     j.insert("inputs".into(), inp.sources.clone().into());
+    j.insert(
+        "lifetime_from".into(),
+        if inp.contact {
+            "contact: column lifetime_contact, updates from the first disturbance of the pile"
+        } else {
+            "injection: column lifetime, updates from injection (MODEL.md §8)"
+        }
+        .into(),
+    );
     j.insert(
         "groups".into(),
         gs.iter()

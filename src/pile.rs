@@ -84,14 +84,27 @@ pub struct GrainRecord {
     pub potential: u64,
     pub peak_movers: u64,
     pub capped: bool,
+    /// Lifetime counted from the first disturbance of the pile: `lifetime` minus the leading
+    /// updates in which the injected grain was still in free flight (after each of them the
+    /// lattice held exactly one mover, no fluidized node, no loose node, and nothing had left).
+    /// Column `lifetime_contact` of grains.csv (absent, read as 0, in files written before it).
+    #[serde(default)]
+    pub lifetime_contact: u64,
 }
 
 impl GrainRecord {
     pub const CSV_HEADER: &'static str =
+        "grain,mass,lifetime,outflow,dissipated,potential,peak_movers,capped,lifetime_contact";
+    /// The header of grains.csv before the `lifetime_contact` column (still read everywhere).
+    pub const CSV_HEADER_V1: &'static str =
         "grain,mass,lifetime,outflow,dissipated,potential,peak_movers,capped";
+    /// Whether `h` is a grains.csv header this version reads (the current one or V1).
+    pub fn known_header(h: &str) -> bool {
+        h == Self::CSV_HEADER || h == Self::CSV_HEADER_V1
+    }
     pub fn csv(&self) -> String {
         format!(
-            "{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{}",
             self.grain,
             self.mass,
             self.lifetime,
@@ -99,7 +112,8 @@ impl GrainRecord {
             self.dissipated,
             self.potential,
             self.peak_movers,
-            self.capped as u8
+            self.capped as u8,
+            self.lifetime_contact
         )
     }
 }
@@ -125,6 +139,14 @@ pub fn potential(w: &World) -> u64 {
         }
     }
     u
+}
+
+/// Whether an update left the injected grain in free flight: one mover, no fluidized or loose
+/// node, no outflow (the pile is quiescent when a grain is injected, so anything else means the
+/// grain has touched it: stopped, been stopped by friction, set a particle off or fluidized a
+/// node).
+pub fn free_flight(st: &crate::step::StepStats) -> bool {
+    st.movers == 1 && st.fluid == 0 && st.loose == 0 && st.outflow == 0
 }
 
 /// The half-pile experiment.
@@ -215,6 +237,10 @@ impl Pile {
         obs.injected(&self.world, DROP_COLUMN, j);
         self.grains += 1;
         let mut lifetime = 0;
+        // Leading updates of free flight: the grain is still a lone mover and the pile
+        // (quiescent before the injection) is undisturbed.
+        let mut flight = 0;
+        let mut in_flight = true;
         let mut peak = 1;
         let mut capped = false;
         loop {
@@ -222,6 +248,10 @@ impl Pile {
             let st = step(&mut self.world, rules, self.cfg.seed);
             obs.after_step(&self.world, &st);
             lifetime += 1;
+            in_flight = in_flight && free_flight(&st);
+            if in_flight {
+                flight += 1;
+            }
             peak = peak.max(st.movers);
             if st.movers == 0 && st.fluid == 0 && st.loose == 0 {
                 break;
@@ -246,6 +276,7 @@ impl Pile {
             potential: u1,
             peak_movers: peak,
             capped,
+            lifetime_contact: lifetime - flight,
         };
         obs.grain_end(&self.world, &rec);
         Ok(rec)

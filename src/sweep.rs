@@ -1218,22 +1218,36 @@ impl Sweep {
             let mut files = Vec::new();
             match t0 {
                 Task::Pile(_) => {
-                    let mut out = format!("task,run,seed,{}\n", GrainRecord::CSV_HEADER);
+                    // Every task's header must be one this version writes or reads (the
+                    // current one, or V1 from before the lifetime_contact column), the same
+                    // for all tasks of the group; the merged file carries it.
+                    let mut header: Option<String> = None;
+                    let mut out = String::new();
                     for &n in &done {
                         let t = &self.tasks[n];
                         let src = read(self.task_dir(n).join("grains.csv"))?;
                         let mut ls = src.lines();
-                        if ls.next() != Some(GrainRecord::CSV_HEADER) {
+                        let h = ls.next().unwrap_or_default();
+                        if !GrainRecord::known_header(h)
+                            || header.as_ref().is_some_and(|first| first != h)
+                        {
                             return Err(SweepError::Input(format!(
                                 "{}: unexpected header (expected {})",
                                 self.task_dir(n).join("grains.csv").display(),
-                                GrainRecord::CSV_HEADER
+                                header.as_deref().unwrap_or(GrainRecord::CSV_HEADER)
                             )));
+                        }
+                        if header.is_none() {
+                            header = Some(h.to_string());
                         }
                         for l in ls {
                             out.push_str(&format!("{n},{},{},{l}\n", t.run(), t.seed()));
                         }
                     }
+                    let out = format!(
+                        "task,run,seed,{}\n{out}",
+                        header.as_deref().unwrap_or(GrainRecord::CSV_HEADER)
+                    );
                     write_file(&gdir.join("grains.csv"), &out)?;
                     files.push(format!("{name}/grains.csv"));
                 }

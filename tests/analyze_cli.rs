@@ -139,6 +139,32 @@ fn analyze_piles_and_silos() {
         coll.get("alpha").is_some() || coll.get("skipped").is_some(),
         "{coll}"
     );
+    assert!(
+        j["lifetime_from"].as_str().unwrap().starts_with("injection"),
+        "{}",
+        j["lifetime_from"]
+    );
+    // The lifetime from the first disturbance: the same files, the other column, and a
+    // density shifted to shorter T (the grain's free fall is left out).
+    let rep2 = t.join("report_contact");
+    let (c, _, e) = gmlg(&[
+        "analyze",
+        &args[1],
+        &args[2],
+        "--out",
+        &s(&rep2),
+        "--boot",
+        "5",
+        "--lifetime-from",
+        "contact",
+    ]);
+    assert_eq!(c, 0, "{e}");
+    let j2: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(rep2.join("analysis.json")).unwrap())
+            .unwrap();
+    assert!(j2["lifetime_from"].as_str().unwrap().starts_with("contact"));
+    assert_ne!(j2["lifetime"], j["lifetime"]);
+    assert_eq!(j2["droplets"], j["droplets"]);
     let _ = std::fs::remove_dir_all(&t);
 }
 
@@ -171,6 +197,29 @@ fn analyze_rejects_bad_input_in_one_line() {
     assert_eq!(c, 2);
     assert_eq!(e.trim().lines().count(), 1, "{e}");
     assert!(e.contains("grains.csv:3:"), "{e}");
+    // A grains.csv from before the lifetime_contact column still reads; asking for that
+    // column is a one-line error.
+    let old = t.join("old");
+    std::fs::create_dir_all(&old).unwrap();
+    std::fs::copy(bad.join("run.json"), old.join("run.json")).unwrap();
+    std::fs::write(
+        old.join("grains.csv"),
+        "grain,mass,lifetime,outflow,dissipated,potential,peak_movers,capped\n0,10,5,0,3,100,2,0\n1,11,6,1,3,100,2,0\n",
+    )
+    .unwrap();
+    let (c, _, e) = gmlg(&["analyze", &s(&old), "--out", &rep]);
+    assert_eq!(c, 0, "{e}");
+    let (c, _, e) = gmlg(&[
+        "analyze",
+        &s(&old),
+        "--out",
+        &rep,
+        "--lifetime-from",
+        "contact",
+    ]);
+    assert_eq!(c, 2);
+    assert_eq!(e.trim().lines().count(), 1, "{e}");
+    assert!(e.contains("no lifetime_contact column"), "{e}");
     // Not a directory at all.
     let (c, _, e) = gmlg(&["analyze", &s(&t.join("nope")), "--out", &rep]);
     assert_eq!(c, 2);

@@ -119,6 +119,53 @@ fn same_seed_same_grains_csv_on_1_and_2_threads_and_after_resume() {
 }
 
 #[test]
+fn lifetime_from_contact_leaves_out_only_the_free_fall() {
+    // The grain is injected drop_height rows above the surface of its column and falls
+    // straight down; the pile is untouched until it arrives, so the free flight lasts at most
+    // drop_height updates, and at least drop_height - 1 (the surface node's upper half-bond).
+    let r = rules(0.5);
+    let mut p = Pile::new(PileConfig::new(12, 9)).unwrap();
+    let d = p.cfg.drop_height as u64;
+    let mut flights = std::collections::BTreeSet::new();
+    for _ in 0..300 {
+        let before = p.world.clone();
+        let rec = p.drop_grain(&r).unwrap();
+        assert!(!rec.capped);
+        assert!(rec.lifetime_contact >= 1, "grain {}", rec.grain);
+        let flight = rec.lifetime - rec.lifetime_contact;
+        assert!(
+            (d - 1..=d).contains(&flight),
+            "grain {}: free flight of {flight} updates",
+            rec.grain
+        );
+        flights.insert(flight);
+        // Re-run the flight: the rest particles are those before the injection throughout.
+        let mut w = before;
+        let top = (1..w.height)
+            .rev()
+            .find(|&j| w.state(gmlg::pile::DROP_COLUMN, j).mass() > 0)
+            .unwrap_or(0);
+        w.set_state(
+            gmlg::pile::DROP_COLUMN,
+            top + p.cfg.drop_height,
+            gmlg::ruleset::lattice::NodeState::new(1 << 3, 0),
+        );
+        let rest0: Vec<u32> = (0..w.node.len())
+            .map(|k| (w.node[k] & 0x40).count_ones() + (w.hb[k] & 0x3f).count_ones())
+            .collect();
+        for u in 0..flight {
+            let st = gmlg::step::step(&mut w, &r, p.cfg.seed);
+            assert!(gmlg::pile::free_flight(&st), "update {u}");
+            let rest: Vec<u32> = (0..w.node.len())
+                .map(|k| (w.node[k] & 0x40).count_ones() + (w.hb[k] & 0x3f).count_ones())
+                .collect();
+            assert_eq!(rest, rest0, "grain {}: the pile changed in flight", rec.grain);
+        }
+    }
+    assert!(!flights.is_empty());
+}
+
+#[test]
 fn a_pile_grows_to_a_surface_slope_of_at_least_30_degrees() {
     let r = rules(0.5);
     let mut p = Pile::new(PileConfig::new(16, 5)).unwrap();
