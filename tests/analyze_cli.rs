@@ -140,7 +140,10 @@ fn analyze_piles_and_silos() {
         "{coll}"
     );
     assert!(
-        j["lifetime_from"].as_str().unwrap().starts_with("injection"),
+        j["lifetime_from"]
+            .as_str()
+            .unwrap()
+            .starts_with("injection"),
         "{}",
         j["lifetime_from"]
     );
@@ -149,8 +152,8 @@ fn analyze_piles_and_silos() {
     let rep2 = t.join("report_contact");
     let (c, _, e) = gmlg(&[
         "analyze",
-        &args[1],
-        &args[2],
+        args[1],
+        args[2],
         "--out",
         &s(&rep2),
         "--boot",

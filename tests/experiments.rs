@@ -159,7 +159,11 @@ fn lifetime_from_contact_leaves_out_only_the_free_fall() {
             let rest: Vec<u32> = (0..w.node.len())
                 .map(|k| (w.node[k] & 0x40).count_ones() + (w.hb[k] & 0x3f).count_ones())
                 .collect();
-            assert_eq!(rest, rest0, "grain {}: the pile changed in flight", rec.grain);
+            assert_eq!(
+                rest, rest0,
+                "grain {}: the pile changed in flight",
+                rec.grain
+            );
         }
     }
     assert!(!flights.is_empty());

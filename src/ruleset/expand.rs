@@ -73,7 +73,7 @@ fn sym_outcome(kind: FamilyKind, g: Sym, o: &Outcome) -> Outcome {
             let op = match op {
                 NodeOut::Literal(v) => NodeOut::Literal(sym_slots(g, *v)),
                 NodeOut::Stop(Some(m)) => NodeOut::Stop(Some(g.bits(*m))),
-                NodeOut::Release(d) => NodeOut::Release(g.dir(*d)),
+                NodeOut::Release(m) => NodeOut::Release(g.bits(*m)),
                 other => other.clone(),
             };
             Outcome::Node {
@@ -294,6 +294,50 @@ fn release(kind: FamilyKind, s: NodeState, d: usize) -> Vec<NodeState> {
     if out.is_empty() { vec![s] } else { out }
 }
 
+/// Release one rest particle per direction of the bit set `dirs`: the distinct resulting
+/// states, equally likely alternatives (which rest particles go, and, when the node holds
+/// fewer rest particles than directions, which directions get one). Every order of the
+/// directions is composed, so no direction is favoured.
+fn release_each(kind: FamilyKind, s: NodeState, dirs: u8) -> Vec<NodeState> {
+    fn orders(ds: &[usize]) -> Vec<Vec<usize>> {
+        if ds.len() <= 1 {
+            return vec![ds.to_vec()];
+        }
+        let mut out = Vec::new();
+        for (k, &d) in ds.iter().enumerate() {
+            let mut rest = ds.to_vec();
+            rest.remove(k);
+            for mut o in orders(&rest) {
+                o.insert(0, d);
+                out.push(o);
+            }
+        }
+        out
+    }
+    let ds: Vec<usize> = (0..6).filter(|d| dirs & (1 << d) != 0).collect();
+    let mut all: Vec<NodeState> = Vec::new();
+    for order in orders(&ds) {
+        let mut states = vec![s];
+        for &d in &order {
+            let mut next: Vec<NodeState> = Vec::new();
+            for st in &states {
+                for o in release(kind, *st, d) {
+                    if !next.contains(&o) {
+                        next.push(o);
+                    }
+                }
+            }
+            states = next;
+        }
+        for st in states {
+            if !all.contains(&st) {
+                all.push(st);
+            }
+        }
+    }
+    all
+}
+
 struct FamilyCtx<'a> {
     file: &'a RuleFile,
     kind: FamilyKind,
@@ -480,7 +524,7 @@ impl FamilyCtx<'_> {
                     }
                     NodeOut::Derive(DeriveKind::Elastic) => derive_elastic(s),
                     NodeOut::Derive(DeriveKind::Inelastic) => derive_inelastic(s),
-                    NodeOut::Release(d) => release(self.kind, s, *d),
+                    NodeOut::Release(m) => release_each(self.kind, s, *m),
                 };
                 Ok(states.into_iter().map(|st| st.encode(*fluidize)).collect())
             }

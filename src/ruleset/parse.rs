@@ -161,8 +161,10 @@ pub enum NodeOut {
     /// The listed movers (all when `None`) come to rest by the placement rule.
     Stop(Option<u8>),
     Derive(DeriveKind),
-    /// One rest particle of the node becomes a mover in this direction.
-    Release(usize),
+    /// One rest particle of the node becomes a mover in each of these directions (a bit set of
+    /// directions, `release D [D ...]`; a direction whose mover slot or half-bond is taken, or
+    /// for which no rest particle is left, releases nothing).
+    Release(u8),
 }
 
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -1486,15 +1488,19 @@ impl Parser {
                 NodeOut::Derive(kind)
             }
             "release" => {
-                let d = toks
-                    .get(1)
-                    .ok_or_else(|| self.e(head.col, "`release` needs a direction"))?;
-                let dd = dir_from_name(&d.text)
-                    .ok_or_else(|| self.e(d.col, format!("unknown direction '{}'", d.text)))?;
-                if let Some(t) = toks.get(2) {
-                    return Err(self.e(t.col, format!("unexpected '{}'", t.text)));
+                if toks.len() < 2 {
+                    return Err(self.e(head.col, "`release` needs a direction"));
                 }
-                NodeOut::Release(dd)
+                let mut mask = 0u8;
+                for d in &toks[1..] {
+                    let dd = dir_from_name(&d.text)
+                        .ok_or_else(|| self.e(d.col, format!("unknown direction '{}'", d.text)))?;
+                    if mask & (1 << dd) != 0 {
+                        return Err(self.e(d.col, format!("'{}' listed twice", d.text)));
+                    }
+                    mask |= 1 << dd;
+                }
+                NodeOut::Release(mask)
             }
             _ => {
                 let mut v = 0u16;
