@@ -76,11 +76,11 @@ pub fn gas_msups(n: usize, threads: usize, reps: usize, steps: u64) -> Stat {
     Stat::of(&mut v)
 }
 
-/// Grains a bench pile of size L is warmed with before it is measured: about its stationary
-/// mass at p_mu = 0.34 (≈ 0.8·L² grains at L = 48, `docs/CALIBRATION.md`), so that the measured
-/// grains fall on a grown, quasi-static pile and set off its avalanches.
+/// Grains a bench pile of size L is warmed with before it is measured: 3·L², about its
+/// stationary mass at p_mu = 0.34 (7 052 grains at L = 48 in `docs/CALIBRATION.md`, round 3),
+/// so that the measured grains fall on a grown, quasi-static pile and set off its avalanches.
 pub fn pile_warm_grains(size: usize) -> u64 {
-    (0.8 * (size * size) as f64) as u64
+    3 * (size * size) as u64
 }
 
 /// Quasi-static pile, grains per second, with active-region updating and with full updates:

@@ -217,7 +217,8 @@ struct SiloArgs {
 #[command(
     after_help = "Workloads: the full GMLG update (every rule family on) of a periodic gas at 256², 1024² and 4096² \
 nodes on 1 and 2 threads (MSUPS = million site updates per second); the quasi-static pile at L = 24, 48, 80 in grains \
-per second with active-region updating and with full updates; the collision table lookup alone; a STREAM-style copy \
+per second with active-region updating and with full updates (one pile warmed with 3·L² grains, about its \
+stationary mass, then the same 300 grains dropped on a copy of it in each mode); the collision table lookup alone; a STREAM-style copy \
 for the memory-bandwidth limit. With --baseline DIR (here ../shared/baseline) the C kernel fhp.c is built with gcc and \
 its `tp` and `naive` variants run on the same 1024² lattice in the same run, and our figures are printed as ratios."
 )]
@@ -870,7 +871,7 @@ fn bench(a: BenchArgs) -> Result<()> {
         lookup_mps(a.reps),
     );
     for l in [24usize, 48, 80] {
-        let (act, full) = pile_gps(l, pile_warm_grains(l), 100, a.reps.min(3));
+        let (act, full) = pile_gps(l, pile_warm_grains(l), 300, a.reps.min(3));
         push(
             &mut rows,
             format!("pile L={l} active region"),

@@ -1004,6 +1004,9 @@ fn tile_segments(
 /// of the random draws).
 const TRAVERSE: usize = 8;
 
+/// Below this many nodes to update, an update runs its tiles on the calling thread.
+const PARALLEL_MIN_NODES: usize = 16384;
+
 /// Block size of the active-region bookkeeping (columns × rows).
 pub const BLOCK: usize = 4;
 
@@ -1018,6 +1021,13 @@ impl BlockMask {
     #[inline(always)]
     fn state(&self, i: usize, j: usize) -> u8 {
         self.state[(i / BLOCK) * self.nby + j / BLOCK]
+    }
+    /// (any ON block, any block not OFF) among the blocks of columns c0..c0 + ncols.
+    fn tile_work(&self, c0: usize, ncols: usize) -> (bool, bool) {
+        let (b0, b1) = (c0 / BLOCK, (c0 + ncols).div_ceil(BLOCK));
+        let s = &self.state
+            [(b0 * self.nby).min(self.state.len())..(b1 * self.nby).min(self.state.len())];
+        (s.contains(&ON), s.iter().any(|&x| x != OFF))
     }
     /// Whether any block meeting columns i0..i1 and rows j0..j1 is not OFF.
     #[inline]
@@ -1213,56 +1223,90 @@ pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
     let t1 = Instant::now();
     let chunk = TILE_COLS * g.h;
     let mask = mask.as_ref();
+    // Tiles with work (active region): any ON block (node and bond stages), any ON or RING
+    // block (node stage). A small active region runs on this thread: waking the pool for a
+    // few hundred nodes costs more than it saves.
+    let tile_work: Vec<(bool, bool)> = (0..tiles)
+        .map(|t| mask.map_or((true, true), |m| m.tile_work(t * TILE_COLS, TILE_COLS)))
+        .collect();
+    let serial = rayon::current_num_threads() == 1
+        || mask.map_or(n, |_| on_blocks.len() * BLOCK * BLOCK) < PARALLEL_MIN_NODES;
     {
         let (node, hb, bulk) = (&w.node, &w.hb, &sc.bulk);
-        sc.mid_node
-            .par_chunks_mut(chunk)
-            .zip(sc.mid_hb.par_chunks_mut(chunk))
-            .enumerate()
-            .for_each(|(t, (on, oh))| {
-                let mut rng = stream(seed, update, 1, t as u64);
-                node_tile(
-                    g,
-                    rules,
-                    node,
-                    hb,
-                    bulk,
-                    t * TILE_COLS,
-                    on,
-                    oh,
-                    &mut rng,
-                    mask,
-                );
-            });
+        let work = |(t, (on, oh)): (usize, (&mut [u8], &mut [u8]))| {
+            if !tile_work[t].1 {
+                return;
+            }
+            let mut rng = stream(seed, update, 1, t as u64);
+            node_tile(
+                g,
+                rules,
+                node,
+                hb,
+                bulk,
+                t * TILE_COLS,
+                on,
+                oh,
+                &mut rng,
+                mask,
+            );
+        };
+        if serial {
+            sc.mid_node
+                .chunks_mut(chunk)
+                .zip(sc.mid_hb.chunks_mut(chunk))
+                .enumerate()
+                .for_each(work);
+        } else {
+            sc.mid_node
+                .par_chunks_mut(chunk)
+                .zip(sc.mid_hb.par_chunks_mut(chunk))
+                .enumerate()
+                .for_each(work);
+        }
     }
     let t2 = Instant::now();
     let skip_empty = rules.skip_empty_bonds();
     {
         let (mid_n, mid_h, bulk) = (&sc.mid_node, &sc.mid_hb, &sc.bulk);
-        w.node
-            .par_chunks_mut(chunk)
-            .zip(w.hb.par_chunks_mut(chunk))
-            .zip(sc.spill.par_chunks_mut(g.h))
-            .enumerate()
-            .for_each(|(t, ((on, oh), sp))| {
-                let mut rng = stream(seed, update, 2, t as u64);
-                let ncols = on.len() / g.h;
-                let mut o = TileOut {
-                    n: on,
-                    h: oh,
-                    spill: sp,
-                    c0: t * TILE_COLS,
-                    ncols,
-                    hgt: g.h,
-                    width: g.w,
-                };
-                bond_tile(
-                    g, rules, mid_n, mid_h, bulk, &mut o, &mut rng, skip_empty, mask,
-                );
-            });
+        type Chunks<'a> = (usize, ((&'a mut [u8], &'a mut [u8]), &'a mut [[u8; 2]]));
+        let work = |(t, ((on, oh), sp)): Chunks| {
+            if !tile_work[t].0 {
+                return;
+            }
+            let mut rng = stream(seed, update, 2, t as u64);
+            let ncols = on.len() / g.h;
+            let mut o = TileOut {
+                n: on,
+                h: oh,
+                spill: sp,
+                c0: t * TILE_COLS,
+                ncols,
+                hgt: g.h,
+                width: g.w,
+            };
+            bond_tile(
+                g, rules, mid_n, mid_h, bulk, &mut o, &mut rng, skip_empty, mask,
+            );
+        };
+        if serial {
+            w.node
+                .chunks_mut(chunk)
+                .zip(w.hb.chunks_mut(chunk))
+                .zip(sc.spill.chunks_mut(g.h))
+                .enumerate()
+                .for_each(work);
+        } else {
+            w.node
+                .par_chunks_mut(chunk)
+                .zip(w.hb.par_chunks_mut(chunk))
+                .zip(sc.spill.par_chunks_mut(g.h))
+                .enumerate()
+                .for_each(work);
+        }
     }
     // Bits that crossed into the first column of the next tile.
-    for t in 0..tiles {
+    for t in (0..tiles).filter(|&t| tile_work[t].0) {
         let next = ((t + 1) * TILE_COLS).min(g.w);
         let col = if next >= g.w {
             if !g.periodic {

@@ -264,7 +264,10 @@ fn tables_footprint_is_pinned() {
 #[test]
 fn parallel_support_sweep_gives_the_serial_result() {
     let r = rules(0.5, 0.5, 0.2);
-    assert!(r.support_deterministic(), "the parallel sweep needs a certain support table");
+    assert!(
+        r.support_deterministic(),
+        "the parallel sweep needs a certain support table"
+    );
     for periodic in [false, true] {
         let run = |threads: usize| {
             let mut w = if periodic {
@@ -282,7 +285,11 @@ fn parallel_support_sweep_gives_the_serial_result() {
         };
         let w = run(1);
         let serial = pool(1).install(|| gmlg::step::support_now(&w, &r, 9));
-        let bulk = serial.0.iter().filter(|&&b| b & gmlg::step::B_BULK != 0).count();
+        let bulk = serial
+            .0
+            .iter()
+            .filter(|&&b| b & gmlg::step::B_BULK != 0)
+            .count();
         assert!(bulk > 200 || periodic, "only {bulk} bulk nodes");
         for threads in [2, 3] {
             let par = pool(threads).install(|| gmlg::step::support_now(&w, &r, 9));
