@@ -221,17 +221,19 @@ fn support_sweep(
     loose
 }
 
-/// Levels per band of the parallel support sweep.
-const SWEEP_BAND: usize = 64;
+/// Levels per band of the strip-wise support sweep, and the narrowest strip (columns).
+const SWEEP_BAND: usize = 32;
+const SWEEP_STRIP: usize = 2 * SWEEP_BAND;
 
-/// How many column strips the support sweep uses here (1: serial). Only deterministic
-/// support tables, whose result does not depend on the order, are swept in parallel.
+/// How many column strips the support sweep uses here (0: the plain serial sweep). Only
+/// deterministic support tables, whose result does not depend on the order, are swept by
+/// strips: strips of ≥ 64 columns keep a band's nodes in the first-level cache, and run in
+/// parallel on several threads.
 fn sweep_strips(g: Geo, rules: &Rules) -> usize {
-    let threads = rayon::current_num_threads();
-    if threads < 2 || !rules.support_deterministic() {
-        return 1;
+    if g.w < SWEEP_STRIP || !rules.support_deterministic() {
+        return 0;
     }
-    threads.min(g.w / (2 * SWEEP_BAND)).max(1)
+    g.w / SWEEP_STRIP
 }
 
 /// The nodes of level `l` (level = 2j + i mod 2) in columns lo..hi (taken modulo the width).
@@ -264,20 +266,22 @@ fn sweep_level(
     loose
 }
 
-/// Support sweep over `strips` column strips in parallel, for deterministic support tables:
-/// bands of `SWEEP_BAND` levels, each first as one trapezoid per strip (narrowing by a column
-/// per level, so that it needs nothing from its neighbours' band), then as one triangle per
-/// seam between strips. A node depends only on nodes one level below and at most one column
-/// away, so every node finds its lower neighbours done; the values equal the serial sweep's.
-fn support_sweep_parallel(
+/// Support sweep over `strips` column strips, for deterministic support tables: bands of
+/// `SWEEP_BAND` levels, each first as one trapezoid per strip (narrowing by a column per level,
+/// so that it needs nothing from its neighbours' band), then as one triangle per seam between
+/// strips. A node depends only on nodes one level below and at most one column away, so every
+/// node finds its lower neighbours done, and the values equal the row-by-row sweep's. The
+/// strips (and then the seams) of a band run in parallel when `parallel`.
+fn support_sweep_strips(
     g: Geo,
     node: &[u8],
     hb: &[u8],
     bulk: &mut [u8],
     rules: &Rules,
     strips: usize,
+    parallel: bool,
 ) -> u64 {
-    assert!(strips >= 2 && g.w >= 2 * SWEEP_BAND * strips);
+    assert!(strips >= 1 && g.w >= SWEEP_STRIP * strips);
     // SAFETY: AtomicU8 has the size and alignment of u8, and `bulk` is borrowed exclusively
     // for the lifetime of `cells`.
     let cells: &[AtomicU8] = unsafe { &*(bulk as *mut [u8] as *const [AtomicU8]) };
@@ -295,38 +299,39 @@ fn support_sweep_parallel(
     let mut l0 = 0;
     while l0 < levels {
         let band = SWEEP_BAND.min(levels - l0);
-        loose += (0..strips)
-            .into_par_iter()
-            .map(|s| {
-                let mut rng = stream(0, 0, 0, 0);
-                let (a, b) = (bounds[s], bounds[s + 1]);
-                let left = g.periodic || s > 0;
-                let right = g.periodic || s + 1 < strips;
-                (0..band)
-                    .map(|t| {
-                        let lo = a + if left { t } else { 0 };
-                        let hi = b - if right { t } else { 0 };
-                        sweep_level(g, node, hb, cells, rules, &mut rng, l0 + t, lo, hi)
-                    })
-                    .sum::<u64>()
-            })
-            .sum::<u64>();
-        loose += seams
-            .par_iter()
-            .map(|&c| {
-                let mut rng = stream(0, 0, 0, 0);
-                (1..band)
-                    .map(|t| sweep_level(g, node, hb, cells, rules, &mut rng, l0 + t, c - t, c + t))
-                    .sum::<u64>()
-            })
-            .sum::<u64>();
+        let trapezoid = |s: usize| {
+            let mut rng = stream(0, 0, 0, 0);
+            let (a, b) = (bounds[s], bounds[s + 1]);
+            let left = g.periodic || s > 0;
+            let right = g.periodic || s + 1 < strips;
+            (0..band)
+                .map(|t| {
+                    let lo = a + if left { t } else { 0 };
+                    let hi = b - if right { t } else { 0 };
+                    sweep_level(g, node, hb, cells, rules, &mut rng, l0 + t, lo, hi)
+                })
+                .sum::<u64>()
+        };
+        let triangle = |&c: &usize| {
+            let mut rng = stream(0, 0, 0, 0);
+            (1..band)
+                .map(|t| sweep_level(g, node, hb, cells, rules, &mut rng, l0 + t, c - t, c + t))
+                .sum::<u64>()
+        };
+        if parallel {
+            loose += (0..strips).into_par_iter().map(trapezoid).sum::<u64>();
+            loose += seams.par_iter().map(triangle).sum::<u64>();
+        } else {
+            loose += (0..strips).map(trapezoid).sum::<u64>();
+            loose += seams.iter().map(triangle).sum::<u64>();
+        }
         l0 += band;
     }
     loose
 }
 
-/// The full support sweep: in parallel strips when `sweep_strips` allows, else serial with
-/// the stream of update `update`.
+/// The full support sweep: by strips when `sweep_strips` allows (in parallel on several
+/// threads), else row by row with the stream of update `update`.
 fn support_full(
     g: Geo,
     node: &[u8],
@@ -337,8 +342,9 @@ fn support_full(
     update: u64,
 ) -> u64 {
     let strips = sweep_strips(g, rules);
-    if strips >= 2 {
-        support_sweep_parallel(g, node, hb, bulk, rules, strips)
+    if strips >= 1 {
+        let parallel = rayon::current_num_threads() > 1 && strips >= 2;
+        support_sweep_strips(g, node, hb, bulk, rules, strips, parallel)
     } else {
         let mut srng = stream(seed, update, 0, 0);
         support_sweep(g, node, hb, bulk, rules, &mut srng)
