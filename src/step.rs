@@ -642,19 +642,28 @@ fn apply_side(o: &mut TileOut, i: usize, j: usize, d: usize, s: u32, fl: bool) {
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-#[inline(never)]
-fn bond_tile(
+/// What the bond stage reads: the state after the node stage (`mid_*`), the bulk values,
+/// whether empty bonds may be skipped (`Rules::skip_empty_bonds`), and the active-region mask.
+#[derive(Clone, Copy)]
+struct BondIn<'a> {
     g: Geo,
-    rules: &Rules,
-    mid_n: &[u8],
-    mid_h: &[u8],
-    bulk: &[u8],
-    o: &mut TileOut,
-    rng: &mut Stream,
+    rules: &'a Rules,
+    mid_n: &'a [u8],
+    mid_h: &'a [u8],
+    bulk: &'a [u8],
     skip_empty: bool,
-    mask: Option<&BlockMask>,
-) {
+    mask: Option<&'a BlockMask>,
+}
+
+#[inline(never)]
+fn bond_tile(b: &BondIn, o: &mut TileOut, rng: &mut Stream) {
+    let BondIn {
+        g,
+        mid_n,
+        mid_h,
+        mask,
+        ..
+    } = *b;
     // Carry over what propagation does not move: the centre rest particle, the flag, geometry.
     // Static blocks keep their bytes (the output buffer already holds them).
     let (c0, ncols) = (o.c0, o.ncols);
@@ -703,11 +712,11 @@ fn bond_tile(
                             }
                         }
                     }
-                    bond_fast(rules, mid_n, mid_h, bulk, o, rng, skip_empty, x, base, off);
+                    bond_fast(b, o, rng, x, base, off);
                     continue;
                 }
             }
-            bond_general(g, rules, mid_n, mid_h, bulk, o, rng, skip_empty, mask, i, j);
+            bond_general(b, o, rng, i, j);
         }
     }
 }
@@ -729,31 +738,28 @@ fn keep_static_rests(g: Geo, m: &BlockMask, mid_h: &[u8], o: &mut TileOut, i: us
 /// What one bond outcome code (6 bits) ORs into the two nodes of a bond in direction `d`:
 /// (X movers/flag, X half-bonds, Y movers/flag, Y half-bonds).
 const fn bond_apply_table() -> [[[u8; 4]; 64]; 3] {
+    // One side's (movers/flag, half-bonds) for outcome `side`: A brings a mover with velocity
+    // `arrive`, R leaves a rest particle on half-bond `rest`.
+    const fn side_apply(side: u8, fl: bool, arrive: usize, rest: usize) -> [u8; 2] {
+        let mut e = [0u8; 2];
+        if side == SIDE_A {
+            e[0] = 1 << arrive;
+        } else if side == SIDE_R {
+            e[1] = 1 << rest;
+        }
+        if fl {
+            e[0] |= FLUID;
+        }
+        e
+    }
     let mut t = [[[0u8; 4]; 64]; 3];
     let mut d = 0;
     while d < 3 {
         let mut c = 0;
         while c < 64 {
-            let (xs, ys) = ((c & 3) as u8, ((c >> 2) & 3) as u8);
-            let (fx, fy) = (c & 16 != 0, c & 32 != 0);
-            let od = opp(d);
-            let e = &mut t[d][c];
-            if xs == SIDE_A {
-                e[0] |= 1 << od;
-            } else if xs == SIDE_R {
-                e[1] |= 1 << d;
-            }
-            if fx {
-                e[0] |= FLUID;
-            }
-            if ys == SIDE_A {
-                e[2] |= 1 << d;
-            } else if ys == SIDE_R {
-                e[3] |= 1 << od;
-            }
-            if fy {
-                e[2] |= FLUID;
-            }
+            let x = side_apply((c & 3) as u8, c & 16 != 0, opp(d), d);
+            let y = side_apply(((c >> 2) & 3) as u8, c & 32 != 0, d, opp(d));
+            t[d][c] = [x[0], x[1], y[0], y[1]];
             c += 1;
         }
         d += 1;
@@ -767,67 +773,24 @@ static BOND_APPLY: [[[u8; 4]; 64]; 3] = bond_apply_table();
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn bond_fast(
-    rules: &Rules,
-    mid_n: &[u8],
-    mid_h: &[u8],
-    bulk: &[u8],
+    b: &BondIn,
     o: &mut TileOut,
     rng: &mut Stream,
-    skip_empty: bool,
     x: usize,
     base: usize,
     off: [usize; 3],
 ) {
+    let BondIn {
+        mid_n, mid_h, bulk, ..
+    } = *b;
     let (nx, hx) = (mid_n[x], mid_h[x]);
     // Movers, and rest particles on half-bonds without a mover.
     let (mx, rx) = (nx & MOVERS, hx & !nx & MOVERS);
     let bx = 12 * (bulk[x] & B_BULK != 0) as usize;
     let lx = x - base;
-    bond_fast_d::<0>(
-        rules,
-        mid_n,
-        mid_h,
-        bulk,
-        o,
-        rng,
-        skip_empty,
-        x + off[0],
-        base,
-        lx,
-        mx,
-        rx,
-        bx,
-    );
-    bond_fast_d::<1>(
-        rules,
-        mid_n,
-        mid_h,
-        bulk,
-        o,
-        rng,
-        skip_empty,
-        x + off[1],
-        base,
-        lx,
-        mx,
-        rx,
-        bx,
-    );
-    bond_fast_d::<2>(
-        rules,
-        mid_n,
-        mid_h,
-        bulk,
-        o,
-        rng,
-        skip_empty,
-        x + off[2],
-        base,
-        lx,
-        mx,
-        rx,
-        bx,
-    );
+    bond_fast_d::<0>(b, o, rng, x + off[0], base, lx, mx, rx, bx);
+    bond_fast_d::<1>(b, o, rng, x + off[1], base, lx, mx, rx, bx);
+    bond_fast_d::<2>(b, o, rng, x + off[2], base, lx, mx, rx, bx);
 }
 
 /// One bond of `bond_fast`: X (output index `lx`, movers `mx`, lone rests `rx`, bulk term
@@ -835,13 +798,9 @@ fn bond_fast(
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn bond_fast_d<const D: usize>(
-    rules: &Rules,
-    mid_n: &[u8],
-    mid_h: &[u8],
-    bulk: &[u8],
+    b: &BondIn,
     o: &mut TileOut,
     rng: &mut Stream,
-    skip_empty: bool,
     y: usize,
     base: usize,
     lx: usize,
@@ -849,6 +808,14 @@ fn bond_fast_d<const D: usize>(
     rx: u8,
     bx: usize,
 ) {
+    let BondIn {
+        rules,
+        mid_n,
+        mid_h,
+        bulk,
+        skip_empty,
+        ..
+    } = *b;
     const { assert!(SIDE_M == 1 && SIDE_R == 2 && SIDE_W == 3 && SIDE_EMPTY == 0) };
     let xs = (((mx >> D) & 1) | (((rx >> D) & 1) << 1)) as usize;
     let (ny, hy) = (mid_n[y], mid_h[y]);
@@ -879,19 +846,16 @@ fn bond_fast_d<const D: usize>(
 
 /// The bonds of node (i, j) in directions 0..2, and its walls, in the general case.
 #[allow(clippy::too_many_arguments)]
-fn bond_general(
-    g: Geo,
-    rules: &Rules,
-    mid_n: &[u8],
-    mid_h: &[u8],
-    bulk: &[u8],
-    o: &mut TileOut,
-    rng: &mut Stream,
-    skip_empty: bool,
-    mask: Option<&BlockMask>,
-    i: usize,
-    j: usize,
-) {
+fn bond_general(b: &BondIn, o: &mut TileOut, rng: &mut Stream, i: usize, j: usize) {
+    let BondIn {
+        g,
+        rules,
+        mid_n,
+        mid_h,
+        bulk,
+        skip_empty,
+        mask,
+    } = *b;
     let t = &rules.bond;
     let wall = |o: &mut TileOut, rng: &mut Stream, i: usize, j: usize, d: usize| {
         let k = i * g.h + j;
@@ -1274,7 +1238,15 @@ pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
     let t2 = Instant::now();
     let skip_empty = rules.skip_empty_bonds();
     {
-        let (mid_n, mid_h, bulk) = (&sc.mid_node, &sc.mid_hb, &sc.bulk);
+        let bin = BondIn {
+            g,
+            rules,
+            mid_n: &sc.mid_node,
+            mid_h: &sc.mid_hb,
+            bulk: &sc.bulk,
+            skip_empty,
+            mask,
+        };
         type Chunks<'a> = (usize, ((&'a mut [u8], &'a mut [u8]), &'a mut [[u8; 2]]));
         let work = |(t, ((on, oh), sp)): Chunks| {
             if !tile_work[t].0 {
@@ -1291,9 +1263,7 @@ pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
                 hgt: g.h,
                 width: g.w,
             };
-            bond_tile(
-                g, rules, mid_n, mid_h, bulk, &mut o, &mut rng, skip_empty, mask,
-            );
+            bond_tile(&bin, &mut o, &mut rng);
         };
         if serial {
             w.node
