@@ -425,18 +425,38 @@ fn gas(a: GasArgs) -> Result<()> {
         if a.profile {
             let pr = w.profile;
             let tot = pr.support + pr.node + pr.bond + pr.sinks;
-            for (n, v) in [
-                ("support sweep", pr.support),
-                ("node rules", pr.node),
-                ("bonds+propagation", pr.bond),
-                ("sinks", pr.sinks),
+            let c = pr.counts;
+            let sites = (w.width * w.height) as f64 * pr.updates.max(1) as f64;
+            let per = |x: u64| x as f64 / sites;
+            let work = |l: [u64; 2]| {
+                format!(
+                    "{:.3} lookups, {:.3} random draws per site update",
+                    per(l[0]),
+                    per(l[1])
+                )
+            };
+            for (n, v, what) in [
+                ("support sweep", pr.support, String::new()),
+                (
+                    "node rules",
+                    pr.node,
+                    format!(
+                        "friction+collision {}; gravity {}; persistence {:.3} draws",
+                        work(c.node),
+                        work(c.gravity),
+                        per(c.persist)
+                    ),
+                ),
+                ("bonds+propagation", pr.bond, work(c.bond)),
+                ("sinks", pr.sinks, String::new()),
             ] {
                 println!(
-                    "  {n:<18} {:>9.3} s {:>5.1} %",
+                    "  {n:<18} {:>9.3} s {:>5.1} %  {what}",
                     v,
                     100.0 * v / tot.max(1e-12)
                 );
             }
+            println!("  (gravity runs in the node pass: its time is part of node rules)");
         }
     }
     Ok(())

@@ -201,6 +201,20 @@ impl Rules {
         self.pick_prog(&t.prog, e as usize, rng)
     }
 
+    /// [`Rules::pick`], counting the lookup in `c[0]` and, when it draws a random number,
+    /// the draw in `c[1]`.
+    #[inline(always)]
+    pub fn pick_counted(&self, t: &Lookup, idx: usize, rng: &mut Stream, c: &mut [u64; 2]) -> u32 {
+        c[0] += 1;
+        let e = t.entries[idx];
+        if e & DET != 0 {
+            debug_assert!(e != INVALID, "invalid input reached a table");
+            return e & !DET;
+        }
+        c[1] += 1;
+        self.pick_prog(&t.prog, e as usize, rng)
+    }
+
     #[inline]
     fn pick_prog(&self, prog: &[u32], mut off: usize, rng: &mut Stream) -> u32 {
         let r = rng.next_u64();

@@ -10,7 +10,8 @@ use rayon::prelude::*;
 use std::sync::atomic::{AtomicU8, Ordering::Relaxed};
 use std::time::Instant;
 
-/// Wall-clock time spent per stage (seconds), accumulated over updates.
+/// Wall-clock time spent per stage (seconds) and the table work of each, accumulated over
+/// updates.
 #[derive(Clone, Copy, Debug, Default, serde::Serialize)]
 pub struct Profile {
     pub updates: u64,
@@ -18,6 +19,32 @@ pub struct Profile {
     pub node: f64,
     pub bond: f64,
     pub sinks: f64,
+    pub counts: StageCounts,
+}
+
+/// Table lookups per stage, each as [lookups, lookups that drew a random number]. Gravity
+/// runs in the node pass (its time is part of `Profile::node`); these counts split that pass.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct StageCounts {
+    /// Friction and collision.
+    pub node: [u64; 2],
+    pub gravity: [u64; 2],
+    /// Persistence draws of fluidized nodes.
+    pub persist: u64,
+    /// Bond rules (propagation), walls included.
+    pub bond: [u64; 2],
+}
+
+impl StageCounts {
+    fn add(self, o: StageCounts) -> StageCounts {
+        let a = |x: [u64; 2], y: [u64; 2]| [x[0] + y[0], x[1] + y[1]];
+        StageCounts {
+            node: a(self.node, o.node),
+            gravity: a(self.gravity, o.gravity),
+            persist: self.persist + o.persist,
+            bond: a(self.bond, o.bond),
+        }
+    }
 }
 
 #[derive(Clone, Copy)]
@@ -494,12 +521,15 @@ fn node_tile(
     out_h: &mut [u8],
     rng: &mut Stream,
     mask: Option<&BlockMask>,
+    counts: &mut StageCounts,
 ) {
     let ncols = out_n.len() / g.h;
     tile_segments(c0, ncols, g.h, mask, |i, ja, jb, state| {
         if state == ON {
             for j in ja..jb {
-                node_one(g, rules, node, hb, bulk, c0, out_n, out_h, rng, i, j);
+                node_one(
+                    g, rules, node, hb, bulk, c0, out_n, out_h, rng, counts, i, j,
+                );
             }
         } else if state == RING {
             // Static, but read by the bond stage of a neighbouring active block.
@@ -522,6 +552,7 @@ fn node_one(
     out_n: &mut [u8],
     out_h: &mut [u8],
     rng: &mut Stream,
+    counts: &mut StageCounts,
     i: usize,
     j: usize,
 ) {
@@ -541,6 +572,7 @@ fn node_one(
             let mut fl = false;
             if n & FLUID != 0 && rules.persist_thr > 0 {
                 fl = (rng.next_u64() >> 32) < rules.persist_thr;
+                counts.persist += 1;
             }
             let mut s = n & 0x7f;
             let is_bulk = bulk[k] & B_BULK != 0;
@@ -554,31 +586,38 @@ fn node_one(
                     let input = (h as usize) * 128 + s as usize;
                     let mut out;
                     if is_bulk {
-                        out = rules.pick(
+                        out = rules.pick_counted(
                             &rules.friction,
                             rules.friction.ctx_base[ctx] as usize + input,
                             rng,
+                            &mut counts.node,
                         );
                         if out & OUT_FLUIDIZE != 0 {
                             fl = true;
                             if out & MOVERS as u32 != 0 {
                                 let inp =
                                     ((out >> 8) & 0x3f) as usize * 128 + (out & 0x7f) as usize;
-                                out = rules.pick(&rules.collision, inp, rng);
+                                out = rules.pick_counted(
+                                    &rules.collision,
+                                    inp,
+                                    rng,
+                                    &mut counts.node,
+                                );
                             }
                         }
                     } else {
-                        out = rules.pick(&rules.collision, input, rng);
+                        out = rules.pick_counted(&rules.collision, input, rng, &mut counts.node);
                     }
                     s = (out & 0x7f) as u8;
                     h = ((out >> 8) & 0x3f) as u8;
                 }
                 if !is_bulk && (s != 0 || h != 0) {
                     let input = (h as usize) * 128 + s as usize;
-                    let out = rules.pick(
+                    let out = rules.pick_counted(
                         &rules.gravity,
                         rules.gravity.ctx_base[ctx] as usize + input,
                         rng,
+                        &mut counts.gravity,
                     );
                     fl |= out & OUT_FLUIDIZE != 0;
                     s = (out & 0x7f) as u8;
@@ -592,6 +631,8 @@ fn node_one(
 }
 
 struct TileOut<'a> {
+    /// Bond lookups and random draws of this tile.
+    counts: [u64; 2],
     n: &'a mut [u8],
     h: &'a mut [u8],
     spill: &'a mut [[u8; 2]],
@@ -827,12 +868,17 @@ fn bond_fast_d<const D: usize>(
             return;
         }
         let by = 24 * (bulk[y] & B_BULK != 0) as usize;
-        rules.pick(&rules.bond, xs + 3 * ys + bx + by, rng)
+        rules.pick_counted(&rules.bond, xs + 3 * ys + bx + by, rng, &mut o.counts)
     } else {
         if xs == 0 && skip_empty {
             return;
         }
-        rules.pick(&rules.bond, xs + 3 * SIDE_W as usize + bx, rng)
+        rules.pick_counted(
+            &rules.bond,
+            xs + 3 * SIDE_W as usize + bx,
+            rng,
+            &mut o.counts,
+        )
     };
     let a = BOND_APPLY[D][(code & 63) as usize];
     o.n[lx] |= a[0];
@@ -863,7 +909,12 @@ fn bond_general(b: &BondIn, o: &mut TileOut, rng: &mut Stream, i: usize, j: usiz
         if zs == SIDE_EMPTY && skip_empty {
             return;
         }
-        let code = rules.pick(t, bond_index(zs, SIDE_W, bulk[k] & B_BULK != 0, false), rng);
+        let code = rules.pick_counted(
+            t,
+            bond_index(zs, SIDE_W, bulk[k] & B_BULK != 0, false),
+            rng,
+            &mut o.counts,
+        );
         apply_side(o, i, j, d, code & 3, code & 16 != 0);
     };
     let x = i * g.h + j;
@@ -897,10 +948,11 @@ fn bond_general(b: &BondIn, o: &mut TileOut, rng: &mut Stream, i: usize, j: usiz
                     if xs == SIDE_EMPTY && ys == SIDE_EMPTY && skip_empty {
                         continue;
                     }
-                    let code = rules.pick(
+                    let code = rules.pick_counted(
                         t,
                         bond_index(xs, ys, bulk[x] & B_BULK != 0, bulk[y] & B_BULK != 0),
                         rng,
+                        &mut o.counts,
                     );
                     apply_side(o, i, j, d, code & 3, code & 16 != 0);
                     apply_side(o, ni, nj, opp(d), (code >> 2) & 3, code & 32 != 0);
@@ -1199,13 +1251,15 @@ pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
     let tile_work: Vec<(bool, bool)> = (0..tiles)
         .map(|t| mask.map_or((true, true), |m| m.tile_work(t * TILE_COLS, TILE_COLS)))
         .collect();
+    let mut stage_counts;
     let serial = rayon::current_num_threads() == 1
         || mask.map_or(n, |_| on_blocks.len() * BLOCK * BLOCK) < PARALLEL_MIN_NODES;
     {
         let (node, hb, bulk) = (&w.node, &w.hb, &sc.bulk);
         let work = |(t, (on, oh)): (usize, (&mut [u8], &mut [u8]))| {
+            let mut counts = StageCounts::default();
             if !tile_work[t].1 {
-                return;
+                return counts;
             }
             let mut rng = stream(seed, update, 1, t as u64);
             node_tile(
@@ -1219,21 +1273,25 @@ pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
                 oh,
                 &mut rng,
                 mask,
+                &mut counts,
             );
+            counts
         };
-        if serial {
+        stage_counts = if serial {
             sc.mid_node
                 .chunks_mut(chunk)
                 .zip(sc.mid_hb.chunks_mut(chunk))
                 .enumerate()
-                .for_each(work);
+                .map(work)
+                .fold(StageCounts::default(), StageCounts::add)
         } else {
             sc.mid_node
                 .par_chunks_mut(chunk)
                 .zip(sc.mid_hb.par_chunks_mut(chunk))
                 .enumerate()
-                .for_each(work);
-        }
+                .map(work)
+                .reduce(StageCounts::default, StageCounts::add)
+        };
     }
     let t2 = Instant::now();
     let skip_empty = rules.skip_empty_bonds();
@@ -1250,11 +1308,12 @@ pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
         type Chunks<'a> = (usize, ((&'a mut [u8], &'a mut [u8]), &'a mut [[u8; 2]]));
         let work = |(t, ((on, oh), sp)): Chunks| {
             if !tile_work[t].0 {
-                return;
+                return [0, 0];
             }
             let mut rng = stream(seed, update, 2, t as u64);
             let ncols = on.len() / g.h;
             let mut o = TileOut {
+                counts: [0, 0],
                 n: on,
                 h: oh,
                 spill: sp,
@@ -1264,22 +1323,26 @@ pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
                 width: g.w,
             };
             bond_tile(&bin, &mut o, &mut rng);
+            o.counts
         };
-        if serial {
+        let add = |a: [u64; 2], b: [u64; 2]| [a[0] + b[0], a[1] + b[1]];
+        stage_counts.bond = if serial {
             w.node
                 .chunks_mut(chunk)
                 .zip(w.hb.chunks_mut(chunk))
                 .zip(sc.spill.chunks_mut(g.h))
                 .enumerate()
-                .for_each(work);
+                .map(work)
+                .fold([0, 0], add)
         } else {
             w.node
                 .par_chunks_mut(chunk)
                 .zip(w.hb.par_chunks_mut(chunk))
                 .zip(sc.spill.par_chunks_mut(g.h))
                 .enumerate()
-                .for_each(work);
-        }
+                .map(work)
+                .reduce(|| [0, 0], add)
+        };
     }
     // Bits that crossed into the first column of the next tile.
     for t in (0..tiles).filter(|&t| tile_work[t].0) {
@@ -1363,6 +1426,7 @@ pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
     p.node += (t2 - t1).as_secs_f64();
     p.bond += (t3 - t2).as_secs_f64();
     p.sinks += (t4 - t3).as_secs_f64();
+    p.counts = p.counts.add(stage_counts);
     out
 }
 

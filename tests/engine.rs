@@ -360,3 +360,32 @@ fn resolved_branch_programs_choose_as_the_table_programs() {
         assert!(checked > 1000, "only {checked} random picks checked");
     }
 }
+
+/// `gmlg gas --profile`'s table counters: the same on any number of threads, split between
+/// the node rules, gravity and bonds, never more draws than lookups, and nothing looked up in
+/// an empty world.
+#[test]
+fn stage_counts_do_not_depend_on_threads_and_split_the_node_pass() {
+    let r = rules(0.5, 0.5, 0.2);
+    let run = |threads: usize, density: f64| {
+        let mut w = World::new(400, 60, true).unwrap();
+        w.fill_random(density, density / 4.0, 5).unwrap();
+        pool(threads).install(|| {
+            for _ in 0..20 {
+                step(&mut w, &r, 5);
+            }
+        });
+        w.profile.counts
+    };
+    let c = run(1, 0.2);
+    assert_eq!(c, run(2, 0.2));
+    assert_eq!(c, run(3, 0.2));
+    for (name, l) in [("node", c.node), ("gravity", c.gravity), ("bond", c.bond)] {
+        assert!(l[0] > 0 && l[1] > 0 && l[1] <= l[0], "{name}: {l:?}");
+    }
+    let empty = run(1, 0.0);
+    assert_eq!(
+        (empty.node, empty.gravity, empty.bond),
+        ([0, 0], [0, 0], [0, 0])
+    );
+}
