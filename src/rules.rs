@@ -87,6 +87,19 @@ impl Lookup {
     }
 }
 
+/// See `Rules::loose_identity`.
+fn loose_identity(set: &TableSet) -> bool {
+    let collision = (0..64u32).all(|h| {
+        [0u32, 1 << 6].iter().all(|&c| {
+            let input = (h * 128 + c) as usize;
+            set.collision.entries[input] == DET | c | h << 8
+        })
+    });
+    let gravity =
+        (0..16u8).all(|c| set.gravity.entries[set.gravity.ctx_index(c) * NODE_INPUTS] == DET);
+    collision && gravity
+}
+
 /// Resolve the branch program at `off` of a family's `prog` (branch count, then per branch a
 /// header `expression | n << 16` and n outcomes) for thresholds `thr` into `out` (format of
 /// `Lookup::prog`); returns its offset. The choice it gives for a random draw is the one the
@@ -142,6 +155,10 @@ pub struct Rules {
     /// Whether the friction / gravity tables depend on the context at all.
     pub friction_ctx: bool,
     pub gravity_ctx: bool,
+    /// Whether the collision table leaves every node without movers as it is, and the
+    /// gravity table every empty node, certainly (no draw): then the node stage may look
+    /// both up for every node that is not bulk, without branching on its content.
+    pub loose_identity: bool,
 }
 
 const ONE: u64 = 1 << 32;
@@ -164,6 +181,7 @@ impl Rules {
             support: Lookup::new(&set.support, &thr),
             friction_ctx: !set.friction.ctx_bits.is_empty(),
             gravity_ctx: !set.gravity.ctx_bits.is_empty(),
+            loose_identity: loose_identity(&set),
             set,
             params,
             thr,

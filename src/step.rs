@@ -5,6 +5,7 @@
 use crate::rng::{Stream, stream};
 use crate::rules::Rules;
 use crate::ruleset::lattice::*;
+use crate::ruleset::tables::DET;
 use crate::world::{GEOM, SINK, SOLID, TILE_COLS, World};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU8, Ordering::Relaxed};
@@ -223,6 +224,39 @@ fn support_of<B: BulkView + ?Sized>(
     }
 }
 
+/// `support_of` for an inner node and a deterministic support table, without branches on
+/// the node's content: the table is read for every node and the value kept where the node
+/// holds rest particles.
+#[inline(always)]
+fn support_det_inner(
+    g: Geo,
+    node: &[u8],
+    hb: &[u8],
+    bulk: &[AtomicU8],
+    rules: &Rules,
+    i: usize,
+    j: usize,
+) -> u8 {
+    let k = i * g.h + j;
+    let (n, h) = (node[k], hb[k]);
+    let o = i & 1;
+    let cls = |q: usize| -> u8 {
+        CLASS_LUT[((hb[q] >> 6) & 1 | (node[q] >> 7) << 1 | (bulk.at(q) & B_BULK) << 2) as usize]
+    };
+    let idx = support_index(
+        n & FLUID != 0,
+        cls(k + g.h - 1 + o),
+        cls(k - 1),
+        cls(k - g.h - 1 + o),
+    );
+    let e = rules.support.entries[idx];
+    debug_assert!(e & DET != 0);
+    let v = (e & 0xff) as u8;
+    let v = v | ((v == 0) as u8 * B_LOOSE);
+    let holds = (h & GEOM == 0) & ((n & CENTRE != 0) | (h & 0x3f != 0));
+    v * holds as u8
+}
+
 /// Support sweep: bulk values, bottom up by height level. Returns the number of nodes that
 /// hold rest particles but are not bulk.
 fn support_sweep(
@@ -285,7 +319,11 @@ fn sweep_level(
     let mut c = lo + ((lo & 1) ^ p);
     while c < hi {
         let i = if c >= g.w { c - g.w } else { c };
-        let b = support_of(g, node, hb, cells, rules, rng, i, j);
+        let b = if i >= 1 && i + 1 < g.w && j >= 1 {
+            support_det_inner(g, node, hb, cells, rules, i, j)
+        } else {
+            support_of(g, node, hb, cells, rules, rng, i, j)
+        };
         cells[i * g.h + j].store(b, Relaxed);
         loose += (b == B_LOOSE) as u64;
         c += 2;
@@ -473,7 +511,7 @@ fn context(g: Geo, node: &[u8], hb: &[u8], bulk: &[u8], i: usize, j: usize) -> u
         let o = i & 1;
         let sup = |q: usize| -> u8 { ((hb[q] & SOLID) >> 6) | (bulk[q] & B_BULK != 0) as u8 };
         let s = k - 1;
-        let empty = (hb[s] & SOLID == 0 && node[s] & 0x7f == 0 && hb[s] & 0x3f == 0) as u8;
+        let empty = ((hb[s] & (SOLID | 0x3f)) | (node[s] & 0x7f) == 0) as u8;
         const { assert!(CTX_SUP_SE == 1 && CTX_SUP_S == 2 && CTX_SUP_SW == 4 && CTX_EMPTY_S == 8) };
         return (sup(k + g.h - 1 + o) | sup(s) << 1) | sup(k - g.h - 1 + o) << 2 | empty << 3;
     }
@@ -524,11 +562,26 @@ fn node_tile(
     counts: &mut StageCounts,
 ) {
     let ncols = out_n.len() / g.h;
+    // Branch-free for loose nodes in full updates (a gas: most nodes hold particles); the
+    // active region of a pile is mostly air, which the branches skip cheaply.
+    let branch_free = mask.is_none() && rules.loose_identity;
     tile_segments(c0, ncols, g.h, mask, |i, ja, jb, state| {
         if state == ON {
             for j in ja..jb {
                 node_one(
-                    g, rules, node, hb, bulk, c0, out_n, out_h, rng, counts, i, j,
+                    g,
+                    rules,
+                    node,
+                    hb,
+                    bulk,
+                    c0,
+                    out_n,
+                    out_h,
+                    rng,
+                    counts,
+                    branch_free,
+                    i,
+                    j,
                 );
             }
         } else if state == RING {
@@ -553,6 +606,7 @@ fn node_one(
     out_h: &mut [u8],
     rng: &mut Stream,
     counts: &mut StageCounts,
+    branch_free: bool,
     i: usize,
     j: usize,
 ) {
@@ -576,7 +630,29 @@ fn node_one(
             }
             let mut s = n & 0x7f;
             let is_bulk = bulk[k] & B_BULK != 0;
-            if s & MOVERS != 0 || (!is_bulk && (s != 0 || h != 0)) {
+            if !is_bulk && branch_free {
+                // Not bulk: collision, then gravity, for every node. The tables leave a
+                // node without movers (collision) and an empty node (gravity) as they are,
+                // without a draw, so this equals the branches below without their
+                // data-dependent jumps.
+                let ctx = if rules.friction_ctx || rules.gravity_ctx {
+                    context(g, node, hb, bulk, i, j) as usize
+                } else {
+                    0
+                };
+                let input = (h as usize) * 128 + s as usize;
+                let out = rules.pick_counted(&rules.collision, input, rng, &mut counts.node);
+                let input = ((out >> 8) & 0x3f) as usize * 128 + (out & 0x7f) as usize;
+                let out = rules.pick_counted(
+                    &rules.gravity,
+                    rules.gravity.ctx_base[ctx] as usize + input,
+                    rng,
+                    &mut counts.gravity,
+                );
+                fl |= out & OUT_FLUIDIZE != 0;
+                s = (out & 0x7f) as u8;
+                h = ((out >> 8) & 0x3f) as u8;
+            } else if s & MOVERS != 0 || (!is_bulk && (s != 0 || h != 0)) {
                 let ctx = if rules.friction_ctx || (!is_bulk && rules.gravity_ctx) {
                     context(g, node, hb, bulk, i, j) as usize
                 } else {
@@ -864,7 +940,9 @@ fn bond_fast_d<const D: usize>(
     let two_sided = hy & SOLID == 0;
     let code = if two_sided {
         let ys = (((ny >> od) & 1) | (((hy & !ny) >> od) & 1) << 1) as usize;
-        if xs | ys == 0 && skip_empty {
+        // Skipping an empty bond is a jump on the data: worth it where most bonds are empty
+        // (the air of an active region), not in a gas, where the certain empty entry is read.
+        if xs | ys == 0 && skip_empty && b.mask.is_some() {
             return;
         }
         let by = 24 * (bulk[y] & B_BULK != 0) as usize;

@@ -305,6 +305,10 @@ fn parallel_support_sweep_gives_the_serial_result() {
 /// values that zero some branches or make one certain.
 #[test]
 fn resolved_branch_programs_choose_as_the_table_programs() {
+    // The built-in tables take the node stage's branch-free path for nodes that are not bulk
+    // (collision leaves mover-less nodes, gravity empty ones, as they are): the hashes of the
+    // other tests and the committed recording's exact replay check that path.
+    assert!(rules(0.5, 0.5, 0.2).loose_identity);
     use gmlg::ruleset::tables::DET;
     for (p_k, p_mu, p_g) in [
         (0.5, 0.34, 0.2),
@@ -362,8 +366,8 @@ fn resolved_branch_programs_choose_as_the_table_programs() {
 }
 
 /// `gmlg gas --profile`'s table counters: the same on any number of threads, split between
-/// the node rules, gravity and bonds, never more draws than lookups, and nothing looked up in
-/// an empty world.
+/// the node rules, gravity and bonds, never more draws than lookups, and no draw in an empty
+/// world.
 #[test]
 fn stage_counts_do_not_depend_on_threads_and_split_the_node_pass() {
     let r = rules(0.5, 0.5, 0.2);
@@ -383,9 +387,9 @@ fn stage_counts_do_not_depend_on_threads_and_split_the_node_pass() {
     for (name, l) in [("node", c.node), ("gravity", c.gravity), ("bond", c.bond)] {
         assert!(l[0] > 0 && l[1] > 0 && l[1] <= l[0], "{name}: {l:?}");
     }
+    // An empty world draws nothing; the node stage still looks every node up (branch-free).
     let empty = run(1, 0.0);
-    assert_eq!(
-        (empty.node, empty.gravity, empty.bond),
-        ([0, 0], [0, 0], [0, 0])
-    );
+    let visits = 400 * 60 * 20;
+    assert_eq!((empty.node, empty.gravity), ([visits, 0], [visits, 0]));
+    assert_eq!(empty.bond[1], 0);
 }
