@@ -559,12 +559,13 @@ fn node_tile(
     out_h: &mut [u8],
     rng: &mut Stream,
     mask: Option<&BlockMask>,
+    dense: bool,
     counts: &mut StageCounts,
 ) {
     let ncols = out_n.len() / g.h;
-    // Branch-free for loose nodes in full updates (a gas: most nodes hold particles); the
-    // active region of a pile is mostly air, which the branches skip cheaply.
-    let branch_free = mask.is_none() && rules.loose_identity;
+    // Branch-free for loose nodes on a dense lattice (a gas: most nodes hold particles); a
+    // pile is mostly air, which the branches skip cheaply.
+    let branch_free = dense && rules.loose_identity;
     tile_segments(c0, ncols, g.h, mask, |i, ja, jb, state| {
         if state == ON {
             for j in ja..jb {
@@ -770,6 +771,8 @@ struct BondIn<'a> {
     bulk: &'a [u8],
     skip_empty: bool,
     mask: Option<&'a BlockMask>,
+    /// A dense lattice (see `World::dense`): empty bonds are looked up, not skipped.
+    dense: bool,
 }
 
 #[inline(never)]
@@ -941,8 +944,8 @@ fn bond_fast_d<const D: usize>(
     let code = if two_sided {
         let ys = (((ny >> od) & 1) | (((hy & !ny) >> od) & 1) << 1) as usize;
         // Skipping an empty bond is a jump on the data: worth it where most bonds are empty
-        // (the air of an active region), not in a gas, where the certain empty entry is read.
-        if xs | ys == 0 && skip_empty && b.mask.is_some() {
+        // (a pile's air), not in a dense gas, where the certain empty entry is read instead.
+        if xs | ys == 0 && skip_empty && !b.dense {
             return;
         }
         let by = 24 * (bulk[y] & B_BULK != 0) as usize;
@@ -969,7 +972,6 @@ fn bond_fast_d<const D: usize>(
 }
 
 /// The bonds of node (i, j) in directions 0..2, and its walls, in the general case.
-#[allow(clippy::too_many_arguments)]
 fn bond_general(b: &BondIn, o: &mut TileOut, rng: &mut Stream, i: usize, j: usize) {
     let BondIn {
         g,
@@ -979,6 +981,7 @@ fn bond_general(b: &BondIn, o: &mut TileOut, rng: &mut Stream, i: usize, j: usiz
         bulk,
         skip_empty,
         mask,
+        ..
     } = *b;
     let t = &rules.bond;
     let wall = |o: &mut TileOut, rng: &mut Stream, i: usize, j: usize, d: usize| {
@@ -1330,6 +1333,7 @@ pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
         .map(|t| mask.map_or((true, true), |m| m.tile_work(t * TILE_COLS, TILE_COLS)))
         .collect();
     let mut stage_counts;
+    let dense = mask.is_none() && w.dense;
     let serial = rayon::current_num_threads() == 1
         || mask.map_or(n, |_| on_blocks.len() * BLOCK * BLOCK) < PARALLEL_MIN_NODES;
     {
@@ -1351,6 +1355,7 @@ pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
                 oh,
                 &mut rng,
                 mask,
+                dense,
                 &mut counts,
             );
             counts
@@ -1382,6 +1387,7 @@ pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
             bulk: &sc.bulk,
             skip_empty,
             mask,
+            dense,
         };
         type Chunks<'a> = (usize, ((&'a mut [u8], &'a mut [u8]), &'a mut [[u8; 2]]));
         let work = |(t, ((on, oh), sp)): Chunks| {
@@ -1497,6 +1503,7 @@ pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
             out.movers += (nk & MOVERS).count_ones() as u64;
             out.fluid += (nk >> 7) as u64;
         }
+        w.dense = out.movers * 4 > n as u64;
         w.newly_loose.clear();
     }
     let p = &mut w.profile;

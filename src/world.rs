@@ -73,6 +73,9 @@ pub struct World {
     pub(crate) block_act: Vec<bool>,
     pub(crate) act_valid: bool,
     pub(crate) newly_loose: Vec<usize>,
+    /// Movers outnumbered a quarter of the nodes at the last full update (a gas): the
+    /// update takes its branch-free paths, which cost more on a lattice that is mostly air.
+    pub(crate) dense: bool,
     /// Time spent per stage.
     pub profile: crate::step::Profile,
 }
@@ -141,6 +144,7 @@ impl World {
             block_act: vec![],
             act_valid: false,
             newly_loose: vec![],
+            dense: false,
         })
     }
 

@@ -366,8 +366,8 @@ fn resolved_branch_programs_choose_as_the_table_programs() {
 }
 
 /// `gmlg gas --profile`'s table counters: the same on any number of threads, split between
-/// the node rules, gravity and bonds, never more draws than lookups, and no draw in an empty
-/// world.
+/// the node rules, gravity and bonds, never more draws than lookups; the branch-free path in
+/// a dense gas, nothing in an empty world.
 #[test]
 fn stage_counts_do_not_depend_on_threads_and_split_the_node_pass() {
     let r = rules(0.5, 0.5, 0.2);
@@ -387,9 +387,16 @@ fn stage_counts_do_not_depend_on_threads_and_split_the_node_pass() {
     for (name, l) in [("node", c.node), ("gravity", c.gravity), ("bond", c.bond)] {
         assert!(l[0] > 0 && l[1] > 0 && l[1] <= l[0], "{name}: {l:?}");
     }
-    // An empty world draws nothing; the node stage still looks every node up (branch-free).
+    // A dense gas takes the branch-free node path from its second update on: every node is
+    // looked up in collision and gravity. An empty world looks nothing up.
+    let nodes = 400 * 60;
+    assert!(
+        c.node[0] >= 19 * nodes && c.gravity[0] >= 19 * nodes,
+        "{c:?}"
+    );
     let empty = run(1, 0.0);
-    let visits = 400 * 60 * 20;
-    assert_eq!((empty.node, empty.gravity), ([visits, 0], [visits, 0]));
-    assert_eq!(empty.bond[1], 0);
+    assert_eq!(
+        (empty.node, empty.gravity, empty.bond),
+        ([0, 0], [0, 0], [0, 0])
+    );
 }
