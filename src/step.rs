@@ -306,6 +306,7 @@ fn sweep_level(
     cells: &[AtomicU8],
     rules: &Rules,
     rng: &mut Stream,
+    dense: bool,
     l: usize,
     lo: usize,
     hi: usize,
@@ -319,7 +320,7 @@ fn sweep_level(
     let mut c = lo + ((lo & 1) ^ p);
     while c < hi {
         let i = if c >= g.w { c - g.w } else { c };
-        let b = if i >= 1 && i + 1 < g.w && j >= 1 {
+        let b = if dense && i >= 1 && i + 1 < g.w && j >= 1 {
             support_det_inner(g, node, hb, cells, rules, i, j)
         } else {
             support_of(g, node, hb, cells, rules, rng, i, j)
@@ -337,6 +338,7 @@ fn sweep_level(
 /// strips. A node depends only on nodes one level below and at most one column away, so every
 /// node finds its lower neighbours done, and the values equal the row-by-row sweep's. The
 /// strips (and then the seams) of a band run in parallel when `parallel`.
+#[allow(clippy::too_many_arguments)]
 fn support_sweep_strips(
     g: Geo,
     node: &[u8],
@@ -345,6 +347,7 @@ fn support_sweep_strips(
     rules: &Rules,
     strips: usize,
     parallel: bool,
+    dense: bool,
 ) -> u64 {
     assert!(strips >= 1 && g.w >= SWEEP_STRIP * strips);
     // SAFETY: AtomicU8 has the size and alignment of u8, and `bulk` is borrowed exclusively
@@ -373,14 +376,27 @@ fn support_sweep_strips(
                 .map(|t| {
                     let lo = a + if left { t } else { 0 };
                     let hi = b - if right { t } else { 0 };
-                    sweep_level(g, node, hb, cells, rules, &mut rng, l0 + t, lo, hi)
+                    sweep_level(g, node, hb, cells, rules, &mut rng, dense, l0 + t, lo, hi)
                 })
                 .sum::<u64>()
         };
         let triangle = |&c: &usize| {
             let mut rng = stream(0, 0, 0, 0);
             (1..band)
-                .map(|t| sweep_level(g, node, hb, cells, rules, &mut rng, l0 + t, c - t, c + t))
+                .map(|t| {
+                    sweep_level(
+                        g,
+                        node,
+                        hb,
+                        cells,
+                        rules,
+                        &mut rng,
+                        dense,
+                        l0 + t,
+                        c - t,
+                        c + t,
+                    )
+                })
                 .sum::<u64>()
         };
         if parallel {
@@ -397,6 +413,7 @@ fn support_sweep_strips(
 
 /// The full support sweep: by strips when `sweep_strips` allows (in parallel on several
 /// threads), else row by row with the stream of update `update`.
+#[allow(clippy::too_many_arguments)]
 fn support_full(
     g: Geo,
     node: &[u8],
@@ -405,11 +422,14 @@ fn support_full(
     rules: &Rules,
     seed: u64,
     update: u64,
+    dense: bool,
 ) -> u64 {
     let strips = sweep_strips(g, rules);
     if strips >= 1 {
-        let parallel = rayon::current_num_threads() > 1 && strips >= 2;
-        support_sweep_strips(g, node, hb, bulk, rules, strips, parallel)
+        // A band's strips are a few thousand nodes on a small lattice: not worth a wake-up.
+        let parallel =
+            rayon::current_num_threads() > 1 && strips >= 2 && g.w * g.h >= 4 * PARALLEL_MIN_NODES;
+        support_sweep_strips(g, node, hb, bulk, rules, strips, parallel, dense)
     } else {
         let mut srng = stream(seed, update, 0, 0);
         support_sweep(g, node, hb, bulk, rules, &mut srng)
@@ -1239,7 +1259,16 @@ pub fn ensure_support(w: &mut World, rules: &Rules, seed: u64) -> u64 {
         w.dirty = dirty;
         w.dirty.clear();
     } else {
-        w.loose = support_full(g, &w.node, &w.hb, &mut sc.bulk, rules, seed, w.update);
+        w.loose = support_full(
+            g,
+            &w.node,
+            &w.hb,
+            &mut sc.bulk,
+            rules,
+            seed,
+            w.update,
+            w.dense,
+        );
         w.dirty.clear();
         w.all_dirty = false;
         w.act_valid = false;
@@ -1524,6 +1553,6 @@ pub fn support_now(w: &World, rules: &Rules, seed: u64) -> (Vec<u8>, u64) {
         periodic: w.periodic,
     };
     let mut bulk = vec![0u8; w.node.len()];
-    let loose = support_full(g, &w.node, &w.hb, &mut bulk, rules, seed, w.update);
+    let loose = support_full(g, &w.node, &w.hb, &mut bulk, rules, seed, w.update, w.dense);
     (bulk, loose)
 }
