@@ -663,16 +663,16 @@ fn node_one(
                 };
                 let input = (h as usize) * 128 + s as usize;
                 let out = rules.pick_counted(&rules.collision, input, rng, &mut counts.node);
-                let input = ((out >> 8) & 0x3f) as usize * 128 + (out & 0x7f) as usize;
-                let out = rules.pick_counted(
-                    &rules.gravity,
-                    rules.gravity.ctx_base[ctx] as usize + input,
+                let g;
+                (s, h, g) = gravity_pick(
+                    rules,
+                    ctx,
+                    (out & 0x7f) as u8,
+                    (out >> 8) as u8,
                     rng,
-                    &mut counts.gravity,
+                    counts,
                 );
-                fl |= out & OUT_FLUIDIZE != 0;
-                s = (out & 0x7f) as u8;
-                h = ((out >> 8) & 0x3f) as u8;
+                fl |= g;
             } else if s & MOVERS != 0 || (!is_bulk && (s != 0 || h != 0)) {
                 let ctx = if rules.friction_ctx || (!is_bulk && rules.gravity_ctx) {
                     context(g, node, hb, bulk, i, j) as usize
@@ -709,22 +709,40 @@ fn node_one(
                     h = ((out >> 8) & 0x3f) as u8;
                 }
                 if !is_bulk && (s != 0 || h != 0) {
-                    let input = (h as usize) * 128 + s as usize;
-                    let out = rules.pick_counted(
-                        &rules.gravity,
-                        rules.gravity.ctx_base[ctx] as usize + input,
-                        rng,
-                        &mut counts.gravity,
-                    );
-                    fl |= out & OUT_FLUIDIZE != 0;
-                    s = (out & 0x7f) as u8;
-                    h = ((out >> 8) & 0x3f) as u8;
+                    let g;
+                    (s, h, g) = gravity_pick(rules, ctx, s, h, rng, counts);
+                    fl |= g;
                 }
             }
             out_n[l] = s | if fl { FLUID } else { 0 };
             out_h[l] = h;
         }
     }
+}
+
+/// The gravity lookup of a node that is not bulk: its new (movers and centre, half-bond
+/// rests) and whether it is fluidized.
+#[inline(always)]
+fn gravity_pick(
+    rules: &Rules,
+    ctx: usize,
+    s: u8,
+    h: u8,
+    rng: &mut Stream,
+    counts: &mut StageCounts,
+) -> (u8, u8, bool) {
+    let input = (h & 0x3f) as usize * 128 + s as usize;
+    let out = rules.pick_counted(
+        &rules.gravity,
+        rules.gravity.ctx_base[ctx] as usize + input,
+        rng,
+        &mut counts.gravity,
+    );
+    (
+        (out & 0x7f) as u8,
+        ((out >> 8) & 0x3f) as u8,
+        out & OUT_FLUIDIZE != 0,
+    )
 }
 
 struct TileOut<'a> {
