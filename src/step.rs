@@ -145,6 +145,33 @@ const CLASS_LUT: [u8; 16] = {
     t
 };
 
+/// Support class of the node at index `q` (on the lattice): `CLASS_LUT` of its solid bit,
+/// fluid flag and bulk kind.
+#[inline(always)]
+fn class_at<B: BulkView + ?Sized>(node: &[u8], hb: &[u8], bulk: &B, q: usize) -> u8 {
+    CLASS_LUT[((hb[q] >> 6) & 1 | (node[q] >> 7) << 1 | (bulk.at(q) & B_BULK) << 2) as usize]
+}
+
+/// Support table index of the inner node (i, j) (index `k`): its three lower neighbours
+/// lie at fixed offsets.
+#[inline(always)]
+fn inner_support_index<B: BulkView + ?Sized>(
+    g: Geo,
+    node: &[u8],
+    hb: &[u8],
+    bulk: &B,
+    i: usize,
+    k: usize,
+) -> usize {
+    let o = i & 1;
+    support_index(
+        node[k] & FLUID != 0,
+        class_at(node, hb, bulk, k + g.h - 1 + o),
+        class_at(node, hb, bulk, k - 1),
+        class_at(node, hb, bulk, k - g.h - 1 + o),
+    )
+}
+
 /// Read access to bulk values: a plain slice, or shared cells in the parallel sweep.
 trait BulkView {
     fn at(&self, k: usize) -> u8;
@@ -182,18 +209,7 @@ fn support_of<B: BulkView + ?Sized>(
         return B_NONE;
     }
     if i >= 1 && i + 1 < g.w && j >= 1 {
-        // Inner node: the three lower neighbours at fixed offsets.
-        let o = i & 1;
-        let cls = |q: usize| -> u8 {
-            CLASS_LUT
-                [((hb[q] >> 6) & 1 | (node[q] >> 7) << 1 | (bulk.at(q) & B_BULK) << 2) as usize]
-        };
-        let idx = support_index(
-            n & FLUID != 0,
-            cls(k + g.h - 1 + o),
-            cls(k - 1),
-            cls(k - g.h - 1 + o),
-        );
+        let idx = inner_support_index(g, node, hb, bulk, i, k);
         return match rules.pick(&rules.support, idx, rng) as u8 {
             0 => B_LOOSE,
             b => b,
@@ -203,18 +219,7 @@ fn support_of<B: BulkView + ?Sized>(
         match g.below(i, j, d) {
             Err(true) => 1,
             Err(false) => 0,
-            Ok(q) => {
-                if hb[q] & SOLID != 0 {
-                    1
-                } else {
-                    let f = (node[q] >> 7) & 1;
-                    match bulk.at(q) & B_BULK {
-                        0 => 0,
-                        1 => 2 + f,
-                        _ => 4 + f,
-                    }
-                }
-            }
+            Ok(q) => class_at(node, hb, bulk, q),
         }
     };
     let idx = support_index(n & FLUID != 0, class(2), class(3), class(4));
@@ -239,16 +244,7 @@ fn support_det_inner(
 ) -> u8 {
     let k = i * g.h + j;
     let (n, h) = (node[k], hb[k]);
-    let o = i & 1;
-    let cls = |q: usize| -> u8 {
-        CLASS_LUT[((hb[q] >> 6) & 1 | (node[q] >> 7) << 1 | (bulk.at(q) & B_BULK) << 2) as usize]
-    };
-    let idx = support_index(
-        n & FLUID != 0,
-        cls(k + g.h - 1 + o),
-        cls(k - 1),
-        cls(k - g.h - 1 + o),
-    );
+    let idx = inner_support_index(g, node, hb, bulk, i, k);
     let e = rules.support.entries[idx];
     debug_assert!(e & DET != 0);
     let v = (e & 0xff) as u8;
