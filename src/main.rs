@@ -124,6 +124,10 @@ struct GasArgs {
     /// Print the time spent in each stage of the update.
     #[arg(long)]
     profile: bool,
+    /// Use the scalar bond stage even where the CPU has AVX-512 (the result is the same; for
+    /// measuring the vector pass against its fallback).
+    #[arg(long)]
+    no_simd: bool,
     #[command(flatten)]
     params: ParamArgs,
     #[command(flatten)]
@@ -340,6 +344,7 @@ fn gas(a: GasArgs) -> Result<()> {
     };
     w.fill_random(a.density, a.rest_density, a.seed)
         .context("filling the box")?;
+    w.simd = !a.no_simd;
     let before = w.totals();
     let threads = a
         .threads
@@ -441,13 +446,23 @@ fn gas(a: GasArgs) -> Result<()> {
                     "node rules",
                     pr.node,
                     format!(
-                        "friction+collision {}; gravity {}; persistence {:.3} draws",
+                        "friction+collision {}; gravity {}; persistence {:.3} draws; \
+                         {:.0} % of the nodes done whole by the AVX-512 pass",
                         work(c.node),
                         work(c.gravity),
-                        per(c.persist)
+                        per(c.persist),
+                        100.0 * pr.vector_nodes as f64 / sites
                     ),
                 ),
-                ("bonds+propagation", pr.bond, work(c.bond)),
+                (
+                    "bonds+propagation",
+                    pr.bond,
+                    format!(
+                        "{} ({:.0} % by the AVX-512 pass)",
+                        work(c.bond),
+                        100.0 * pr.vector_bonds as f64 / c.bond[0].max(1) as f64
+                    ),
+                ),
                 ("sinks", pr.sinks, String::new()),
             ] {
                 println!(

@@ -11,6 +11,10 @@ use rayon::prelude::*;
 use std::sync::atomic::{AtomicU8, Ordering::Relaxed};
 use std::time::Instant;
 
+#[cfg(target_arch = "x86_64")]
+#[path = "step_simd.rs"]
+mod simd;
+
 /// Wall-clock time spent per stage (seconds) and the table work of each, accumulated over
 /// updates.
 #[derive(Clone, Copy, Debug, Default, serde::Serialize)]
@@ -21,6 +25,10 @@ pub struct Profile {
     pub bond: f64,
     pub sinks: f64,
     pub counts: StageCounts,
+    /// Bond lookups (of `counts.bond`) done by the AVX-512 pass of full updates.
+    pub vector_bonds: u64,
+    /// Nodes whose node stage the AVX-512 pass did whole (all lookups certain).
+    pub vector_nodes: u64,
 }
 
 /// Table lookups per stage, each as [lookups, lookups that drew a random number]. Gravity
@@ -419,7 +427,14 @@ fn support_full(
     seed: u64,
     update: u64,
     dense: bool,
+    simd: bool,
 ) -> u64 {
+    #[cfg(target_arch = "x86_64")]
+    if simd && simd::available() && rules.support_deterministic() {
+        // SAFETY: the CPU has AVX-512 F, BW and VBMI.
+        return unsafe { simd::support_sweep(g, node, hb, bulk, rules) };
+    }
+    let _ = simd;
     let strips = sweep_strips(g, rules);
     if strips >= 1 {
         // A band's strips are a few thousand nodes on a small lattice: not worth a wake-up.
@@ -576,12 +591,71 @@ fn node_tile(
     rng: &mut Stream,
     mask: Option<&BlockMask>,
     dense: bool,
+    simd: bool,
     counts: &mut StageCounts,
-) {
+) -> u64 {
     let ncols = out_n.len() / g.h;
     // Branch-free for loose nodes on a dense lattice (a gas: most nodes hold particles); a
     // pile is mostly air, which the branches skip cheaply.
     let branch_free = dense && rules.loose_identity;
+    #[cfg(target_arch = "x86_64")]
+    if simd && branch_free && mask.is_none() {
+        // The AVX-512 pass: every node whose lookups are all certain, 16 at a time; then, in
+        // the canonical order, the nodes left pending (`simd::node_column`).
+        let words = g.h.div_ceil(64);
+        let mut pend = vec![0u32; ncols * g.h];
+        let mut bits = vec![0u64; ncols * words];
+        let mut vector = 0;
+        for i in c0..c0 + ncols {
+            let ci = i - c0;
+            let (l0, l1) = (ci * g.h, (ci + 1) * g.h);
+            // SAFETY: `simd` is only set when the CPU has AVX-512 F, BW and VBMI.
+            vector += unsafe {
+                simd::node_column(
+                    g,
+                    rules,
+                    node,
+                    hb,
+                    bulk,
+                    i,
+                    &mut out_n[l0..l1],
+                    &mut out_h[l0..l1],
+                    &mut pend[l0..l1],
+                    &mut bits[ci * words..(ci + 1) * words],
+                    counts,
+                )
+            };
+        }
+        tile_segments(c0, ncols, g.h, None, |i, ja, jb, _| {
+            let ci = i - c0;
+            const { assert!(64 % TRAVERSE == 0) };
+            let mut b = (bits[ci * words + ja / 64] >> (ja % 64)) & ((1u64 << (jb - ja)) - 1);
+            while b != 0 {
+                let j = ja + b.trailing_zeros() as usize;
+                b &= b - 1;
+                let l = ci * g.h + j;
+                match pend[l] {
+                    simd::PENDING_ALL => node_one(
+                        g, rules, node, hb, bulk, c0, out_n, out_h, rng, counts, true, i, j,
+                    ),
+                    idx => {
+                        // Collision was certain; gravity draws.
+                        let out = rules.pick_counted(
+                            &rules.gravity,
+                            idx as usize,
+                            rng,
+                            &mut counts.gravity,
+                        );
+                        let fl = if out & OUT_FLUIDIZE != 0 { FLUID } else { 0 };
+                        out_n[l] = (out & 0x7f) as u8 | fl;
+                        out_h[l] = ((out >> 8) & 0x3f) as u8;
+                    }
+                }
+            }
+        });
+        return vector;
+    }
+    let _ = simd;
     tile_segments(c0, ncols, g.h, mask, |i, ja, jb, state| {
         if state == ON {
             for j in ja..jb {
@@ -608,6 +682,7 @@ fn node_tile(
             out_h[l + ja..l + jb].copy_from_slice(&hb[k + ja..k + jb]);
         }
     });
+    0
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -744,6 +819,8 @@ fn gravity_pick(
 struct TileOut<'a> {
     /// Bond lookups and random draws of this tile.
     counts: [u64; 2],
+    /// Of the lookups, those done by the AVX-512 pass.
+    vector: u64,
     n: &'a mut [u8],
     h: &'a mut [u8],
     spill: &'a mut [[u8; 2]],
@@ -807,6 +884,9 @@ struct BondIn<'a> {
     mask: Option<&'a BlockMask>,
     /// A dense lattice (see `World::dense`): empty bonds are looked up, not skipped.
     dense: bool,
+    /// The AVX-512 pass's tables, when it runs (full updates on a CPU that has it).
+    #[cfg(target_arch = "x86_64")]
+    simd: Option<&'a simd::BondTables>,
 }
 
 #[inline(never)]
@@ -838,40 +918,135 @@ fn bond_tile(b: &BondIn, o: &mut TileOut, rng: &mut Stream) {
         *s = [0, 0];
     }
     let base = c0 * g.h;
-    for (i, ja, jb) in segs {
-        // Nodes whose six neighbours are on the lattice without wrapping and whose bonds in
-        // directions 0..2 end inside this tile take the fast path, the others the general
-        // one; both draw the same random numbers in the same order.
-        let col_fast = i >= 1 && i + 1 < g.w && i + 1 < c0 + ncols;
-        let (jlo, jhi) = if col_fast {
-            (ja.max(1), jb.min(g.h - 1))
-        } else {
-            (jb, jb)
-        };
-        let odd = i & 1;
-        let off = [1, g.h + odd, g.h + odd - 1];
-        let left_edge = i % BLOCK == 0;
-        for j in ja..jb {
-            if j >= jlo && j < jhi {
-                let x = i * g.h + j;
-                if mid_h[x] & SOLID == 0 {
-                    if let Some(m) = mask
-                        && (left_edge || j % BLOCK == 0 || j % BLOCK == BLOCK - 1)
-                    {
-                        // The three lower-side neighbours, on the lattice without wrapping.
-                        let up = j + odd;
-                        for (d, ni, nj) in [(3, i, j - 1), (4, i - 1, up - 1), (5, i - 1, up)] {
-                            if !m.on(ni, nj) {
-                                o.h[x - base] |= mid_h[x] & (1 << d);
-                            }
-                        }
-                    }
-                    bond_fast(b, o, rng, x, base, off);
-                    continue;
+    #[cfg(target_arch = "x86_64")]
+    if let (Some(t), None) = (b.simd, mask) {
+        // Full update with the AVX-512 pass: certain bonds of whole columns at once, then
+        // the bonds that draw and the nodes of the general path in the canonical order.
+        let mut flags = vec![0u8; ncols * g.h];
+        for i in c0..c0 + ncols {
+            let col = ColPlan::new(g, c0, ncols, i);
+            let fl = &mut flags[(i - c0) * g.h..][..g.h];
+            if col.jlo >= col.jhi {
+                fl.fill(simd::GENERAL);
+                continue;
+            }
+            fl[..col.jlo].fill(simd::GENERAL);
+            fl[col.jhi..].fill(simd::GENERAL);
+            // SAFETY: `b.simd` is only set when the CPU has AVX-512 F, BW and VBMI.
+            unsafe { simd::bond_column(b, t, o, i, &col, base, fl) };
+        }
+        for (i, ja, jb) in segs {
+            let col = ColPlan::new(g, c0, ncols, i);
+            let fl = &flags[(i - c0) * g.h..][..g.h];
+            for (j, &f) in fl.iter().enumerate().take(jb).skip(ja) {
+                match f {
+                    0 => {}
+                    simd::GENERAL => bond_row(b, o, rng, &col, base, i, j),
+                    f => bond_fast_drawn(b, o, rng, &col, base, i * g.h + j, f),
                 }
             }
-            bond_general(b, o, rng, i, j);
         }
+        return;
+    }
+    for (i, ja, jb) in segs {
+        let col = ColPlan::new(g, c0, ncols, i);
+        for j in ja..jb {
+            bond_row(b, o, rng, &col, base, i, j);
+        }
+    }
+}
+
+/// How the bond stage treats a column of a tile: rows jlo..jhi of a fast column take the
+/// fast path (all six neighbours on the lattice without wrapping, bonds 0..2 ending inside
+/// the tile), the others the general one; both draw the same random numbers in the same order.
+struct ColPlan {
+    jlo: usize,
+    jhi: usize,
+    /// Index offsets of the neighbours in directions 0..2.
+    off: [usize; 3],
+    left_edge: bool,
+    odd: usize,
+}
+
+impl ColPlan {
+    #[inline(always)]
+    fn new(g: Geo, c0: usize, ncols: usize, i: usize) -> ColPlan {
+        let fast = i >= 1 && i + 1 < g.w && i + 1 < c0 + ncols && g.h >= 2;
+        let (jlo, jhi) = if fast { (1, g.h - 1) } else { (g.h, g.h) };
+        let odd = i & 1;
+        ColPlan {
+            jlo,
+            jhi,
+            off: [1, g.h + odd, g.h + odd - 1],
+            left_edge: i.is_multiple_of(BLOCK),
+            odd,
+        }
+    }
+}
+
+/// The bonds of node (i, j) in directions 0..2 (and its walls), by the fast or the general
+/// path.
+#[inline(always)]
+fn bond_row(
+    b: &BondIn,
+    o: &mut TileOut,
+    rng: &mut Stream,
+    col: &ColPlan,
+    base: usize,
+    i: usize,
+    j: usize,
+) {
+    let BondIn { g, mid_h, mask, .. } = *b;
+    if j >= col.jlo && j < col.jhi {
+        let x = i * g.h + j;
+        if mid_h[x] & SOLID == 0 {
+            if let Some(m) = mask
+                && (col.left_edge || j.is_multiple_of(BLOCK) || j % BLOCK == BLOCK - 1)
+            {
+                // The three lower-side neighbours, on the lattice without wrapping.
+                let up = j + col.odd;
+                for (d, ni, nj) in [(3, i, j - 1), (4, i - 1, up - 1), (5, i - 1, up)] {
+                    if !m.on(ni, nj) {
+                        o.h[x - base] |= mid_h[x] & (1 << d);
+                    }
+                }
+            }
+            bond_fast(b, o, rng, x, base, col.off);
+            return;
+        }
+    }
+    bond_general(b, o, rng, i, j);
+}
+
+/// The bonds of the fast-path node at `x` whose entries draw (bit d of `f`: bond d), in
+/// direction order; its certain bonds were applied by the AVX-512 pass.
+#[cfg(target_arch = "x86_64")]
+#[inline(never)]
+fn bond_fast_drawn(
+    b: &BondIn,
+    o: &mut TileOut,
+    rng: &mut Stream,
+    col: &ColPlan,
+    base: usize,
+    x: usize,
+    f: u8,
+) {
+    let BondIn {
+        mid_n, mid_h, bulk, ..
+    } = *b;
+    let (nx, hx) = (mid_n[x], mid_h[x]);
+    let (mx, rx) = (nx & MOVERS, hx & !nx & MOVERS);
+    let bx = 12 * (bulk[x] & B_BULK != 0) as usize;
+    let lx = x - base;
+    let off = col.off;
+    if f & 1 != 0 {
+        bond_fast_d::<0>(b, o, rng, x + off[0], base, lx, mx, rx, bx);
+    }
+    if f & 2 != 0 {
+        bond_fast_d::<1>(b, o, rng, x + off[1], base, lx, mx, rx, bx);
+    }
+    if f & 4 != 0 {
+        bond_fast_d::<2>(b, o, rng, x + off[2], base, lx, mx, rx, bx);
     }
 }
 
@@ -1282,6 +1457,7 @@ pub fn ensure_support(w: &mut World, rules: &Rules, seed: u64) -> u64 {
             seed,
             w.update,
             w.dense,
+            w.simd,
         );
         w.dirty.clear();
         w.all_dirty = false;
@@ -1377,6 +1553,8 @@ pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
         .collect();
     let mut stage_counts;
     let dense = mask.is_none() && w.dense;
+    // The AVX-512 passes run in full updates on a CPU that has it (same result as without).
+    let use_simd = w.simd && mask.is_none() && simd_available();
     let serial = rayon::current_num_threads() == 1
         || mask.map_or(n, |_| on_blocks.len() * BLOCK * BLOCK) < PARALLEL_MIN_NODES;
     {
@@ -1384,10 +1562,10 @@ pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
         let work = |(t, (on, oh)): (usize, (&mut [u8], &mut [u8]))| {
             let mut counts = StageCounts::default();
             if !tile_work[t].1 {
-                return counts;
+                return (counts, 0);
             }
             let mut rng = stream(seed, update, 1, t as u64);
-            node_tile(
+            let vector = node_tile(
                 g,
                 rules,
                 node,
@@ -1399,28 +1577,35 @@ pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
                 &mut rng,
                 mask,
                 dense,
+                use_simd,
                 &mut counts,
             );
-            counts
+            (counts, vector)
         };
-        stage_counts = if serial {
+        let add = |a: (StageCounts, u64), b: (StageCounts, u64)| (a.0.add(b.0), a.1 + b.1);
+        let zero = || (StageCounts::default(), 0);
+        let vector;
+        (stage_counts, vector) = if serial {
             sc.mid_node
                 .chunks_mut(chunk)
                 .zip(sc.mid_hb.chunks_mut(chunk))
                 .enumerate()
                 .map(work)
-                .fold(StageCounts::default(), StageCounts::add)
+                .fold(zero(), add)
         } else {
             sc.mid_node
                 .par_chunks_mut(chunk)
                 .zip(sc.mid_hb.par_chunks_mut(chunk))
                 .enumerate()
                 .map(work)
-                .reduce(StageCounts::default, StageCounts::add)
+                .reduce(zero, add)
         };
+        w.profile.vector_nodes += vector;
     }
     let t2 = Instant::now();
     let skip_empty = rules.skip_empty_bonds();
+    #[cfg(target_arch = "x86_64")]
+    let simd_tables = use_simd.then(|| simd::BondTables::new(&rules.bond));
     {
         let bin = BondIn {
             g,
@@ -1431,16 +1616,19 @@ pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
             skip_empty,
             mask,
             dense,
+            #[cfg(target_arch = "x86_64")]
+            simd: simd_tables.as_ref(),
         };
         type Chunks<'a> = (usize, ((&'a mut [u8], &'a mut [u8]), &'a mut [[u8; 2]]));
         let work = |(t, ((on, oh), sp)): Chunks| {
             if !tile_work[t].0 {
-                return [0, 0];
+                return [0, 0, 0];
             }
             let mut rng = stream(seed, update, 2, t as u64);
             let ncols = on.len() / g.h;
             let mut o = TileOut {
                 counts: [0, 0],
+                vector: 0,
                 n: on,
                 h: oh,
                 spill: sp,
@@ -1450,17 +1638,17 @@ pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
                 width: g.w,
             };
             bond_tile(&bin, &mut o, &mut rng);
-            o.counts
+            [o.counts[0], o.counts[1], o.vector]
         };
-        let add = |a: [u64; 2], b: [u64; 2]| [a[0] + b[0], a[1] + b[1]];
-        stage_counts.bond = if serial {
+        let add = |a: [u64; 3], b: [u64; 3]| [a[0] + b[0], a[1] + b[1], a[2] + b[2]];
+        let [lookups, draws, vector] = if serial {
             w.node
                 .chunks_mut(chunk)
                 .zip(w.hb.chunks_mut(chunk))
                 .zip(sc.spill.chunks_mut(g.h))
                 .enumerate()
                 .map(work)
-                .fold([0, 0], add)
+                .fold([0, 0, 0], add)
         } else {
             w.node
                 .par_chunks_mut(chunk)
@@ -1468,8 +1656,10 @@ pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
                 .zip(sc.spill.par_chunks_mut(g.h))
                 .enumerate()
                 .map(work)
-                .reduce(|| [0, 0], add)
+                .reduce(|| [0, 0, 0], add)
         };
+        stage_counts.bond = [lookups, draws];
+        w.profile.vector_bonds += vector;
     }
     // Bits that crossed into the first column of the next tile.
     for t in (0..tiles).filter(|&t| tile_work[t].0) {
@@ -1558,6 +1748,19 @@ pub fn step(w: &mut World, rules: &Rules, seed: u64) -> StepStats {
     out
 }
 
+/// Whether this CPU runs the AVX-512 bond pass of full updates (`World::simd`); elsewhere
+/// the scalar bond stage, which gives the same result, always runs.
+pub fn simd_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        simd::available()
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
 /// Run the support sweep alone on the current state (bulk values and the count of loose
 /// rest nodes), without changing the state: a full sweep with the stream the next update uses.
 pub fn support_now(w: &World, rules: &Rules, seed: u64) -> (Vec<u8>, u64) {
@@ -1567,6 +1770,8 @@ pub fn support_now(w: &World, rules: &Rules, seed: u64) -> (Vec<u8>, u64) {
         periodic: w.periodic,
     };
     let mut bulk = vec![0u8; w.node.len()];
-    let loose = support_full(g, &w.node, &w.hb, &mut bulk, rules, seed, w.update, w.dense);
+    let loose = support_full(
+        g, &w.node, &w.hb, &mut bulk, rules, seed, w.update, w.dense, w.simd,
+    );
     (bulk, loose)
 }

@@ -76,6 +76,9 @@ pub struct World {
     /// Movers outnumbered a quarter of the nodes at the last full update (a gas): the
     /// update takes its branch-free paths, which cost more on a lattice that is mostly air.
     pub(crate) dense: bool,
+    /// Use the AVX-512 bond pass of full updates when the CPU has it (on by default). The
+    /// result is bit-identical either way; turning it off measures the scalar path.
+    pub simd: bool,
     /// Time spent per stage.
     pub profile: crate::step::Profile,
 }
@@ -145,6 +148,7 @@ impl World {
             act_valid: false,
             newly_loose: vec![],
             dense: false,
+            simd: true,
         })
     }
 

@@ -400,3 +400,149 @@ fn stage_counts_do_not_depend_on_threads_and_split_the_node_pass() {
         ([0, 0], [0, 0], [0, 0])
     );
 }
+
+#[test]
+fn avx512_passes_give_the_scalar_result() {
+    // Dense and sparse gases, periodic and walled, lattices whose height is not a multiple of
+    // the 64-node (bonds) or 16-node (nodes) chunk, and one below them, several parameter
+    // sets and thread counts: the vector passes (what is certain, column by column, then what
+    // draws in the canonical order) must leave the same state and count the same lookups and
+    // draws as the scalar stages.
+    // (width, height, periodic, density, (p_k, p_mu, p_g), threads)
+    type Case = (usize, usize, bool, f64, (f64, f64, f64), usize);
+    let cases: [Case; 6] = [
+        (400, 130, true, 0.2, (0.5, 0.5, 0.2), 1),
+        (400, 130, true, 0.35, (0.9, 0.1, 0.5), 2),
+        (97, 70, false, 0.05, (0.5, 0.5, 0.2), 1),
+        (50, 13, false, 0.3, (0.2, 0.8, 0.1), 2),
+        (66, 200, false, 0.15, (0.5, 0.34, 0.2), 1),
+        (130, 90, false, 0.02, (0.5, 0.5, 0.2), 1),
+    ];
+    for (wd, ht, periodic, density, (pk, pmu, pg), threads) in cases {
+        let r = rules(pk, pmu, pg);
+        let run = |simd: bool| {
+            let mut w = if periodic {
+                World::new(wd, ht, true).unwrap()
+            } else {
+                World::closed_box(wd, ht).unwrap()
+            };
+            w.fill_random(density, density / 3.0, 11).unwrap();
+            if periodic && density > 0.3 {
+                // A solid shelf inside a periodic lattice, so that its bulk piles up across
+                // the wrapped columns too.
+                for i in 0..wd {
+                    let k = i * ht + ht / 3;
+                    w.node[k] = 0;
+                    w.hb[k] = gmlg::world::SOLID;
+                }
+                w.invalidate();
+            }
+            w.simd = simd;
+            pool(threads).install(|| {
+                for _ in 0..25 {
+                    step(&mut w, &r, 11);
+                }
+            });
+            w
+        };
+        let (v, s) = (run(true), run(false));
+        let what = format!("{wd}×{ht} periodic={periodic} density={density}");
+        assert!(v.node == s.node && v.hb == s.hb, "{what}: states differ");
+        // The support sweep alone: the vector sweep's values against the scalar one's.
+        let (bv, lv) = gmlg::step::support_now(&v, &r, 11);
+        let (bs, ls) = gmlg::step::support_now(&s, &r, 11);
+        assert!(bv == bs && lv == ls, "{what}: support differs");
+        // (A periodic lattice has nothing below its row 0, so nothing is bulk there.)
+        let bulk = bs.iter().any(|&b| b != 0 && b != gmlg::step::B_LOOSE);
+        assert_eq!(bulk, !periodic || density > 0.3, "{what}");
+        assert_eq!(v.profile.counts, s.profile.counts, "{what}");
+        assert!(v.profile.counts.bond[1] > 0, "{what}: no bond drew");
+        assert_eq!(
+            (s.profile.vector_bonds, s.profile.vector_nodes),
+            (0, 0),
+            "{what}"
+        );
+        if gmlg::step::simd_available() {
+            // Most bond lookups of a full update are done by the vector pass, and on a dense
+            // lattice (movers > nodes/4) most nodes too; a sparse one keeps its branches.
+            // (A 64-row chunk that holds a solid node, as the shelf, is done by the scalar code.)
+            let c = v.profile.counts.bond[0];
+            let share = if periodic && density > 0.3 { 10 } else { 2 };
+            let done = v.profile.vector_bonds;
+            assert!(done * share > c, "{what}: {done} of {c}");
+            let nodes = (wd * ht * 25) as u64;
+            if density * 6.0 > 0.3 {
+                let share = if periodic { 3 } else { 10 };
+                let done = v.profile.vector_nodes;
+                assert!(done * share > nodes, "{what}: {done} of {nodes}");
+            } else {
+                assert_eq!(v.profile.vector_nodes, 0, "{what}");
+            }
+        }
+    }
+}
+
+#[test]
+fn avx512_support_sweep_gives_the_scalar_values_on_stacks() {
+    // Stacks of rest particles with holes, fluidized nodes and half-bond rests, on a shelf
+    // inside a periodic lattice (its bulk runs across the wrapped columns), on an open
+    // lattice without walls (what lies off it counts as solid) and in closed boxes, of odd and
+    // even widths: every bulk value of the vector sweep equals the scalar sweep's.
+    let r = rules(0.5, 0.5, 0.2);
+    for (wd, ht, periodic, walls) in [
+        (130, 90, true, false),
+        (97, 70, false, false),
+        (96, 50, false, false),
+        (97, 70, false, true),
+        (200, 40, false, true),
+    ] {
+        let mut w = if walls {
+            World::closed_box(wd, ht).unwrap()
+        } else {
+            World::new(wd, ht, periodic).unwrap()
+        };
+        // Rows above the shelf (periodic), the floor (walls), or from row 0 (open).
+        let lo = if periodic {
+            11
+        } else if walls {
+            1
+        } else {
+            0
+        };
+        for i in 0..wd {
+            for j in 0..ht {
+                let k = i * ht + j;
+                if w.hb[k] & gmlg::world::GEOM != 0 {
+                    continue;
+                }
+                if periodic && j == 10 {
+                    w.hb[k] = gmlg::world::SOLID;
+                } else if j >= lo && j < lo + 29 && (i * 7 + j * 3) % 97 != 0 {
+                    w.node[k] = CENTRE | if (i + 2 * j) % 89 == 0 { FLUID } else { 0 };
+                    w.hb[k] = if (i + j) % 5 == 0 { 1 << 3 } else { 0 };
+                }
+            }
+        }
+        w.invalidate();
+        let mut s = w.clone();
+        s.simd = false;
+        let (bv, lv) = gmlg::step::support_now(&w, &r, 3);
+        let (bs, ls) = gmlg::step::support_now(&s, &r, 3);
+        let bulk = |i: usize| (0..ht).filter(|&j| bs[i * ht + j] & 3 != 0).count();
+        // The outermost columns that can hold particles.
+        let (a, b) = if walls { (1, wd - 2) } else { (0, wd - 1) };
+        assert!(
+            bulk(a) > 5 && bulk(b) > 5,
+            "{wd}×{ht}: few bulk nodes at the edges"
+        );
+        assert!(ls > 0, "{wd}×{ht}: nothing loose");
+        let diff = (0..bs.len()).find(|&k| bv[k] != bs[k]);
+        assert_eq!(
+            diff,
+            None,
+            "{wd}×{ht}: first difference at (i, j) = {:?}",
+            diff.map(|k| (k / ht, k % ht))
+        );
+        assert_eq!(lv, ls);
+    }
+}
