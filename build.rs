@@ -75,6 +75,7 @@ fn main() {
     ];
     let version = ruleset::GENERATOR_VERSION;
     let persist = t.persist;
+    let memory = t.memory;
     let body = quote! {
         /// Version of the generator that wrote these tables.
         pub(crate) const GENERATOR: &str = #version;
@@ -83,6 +84,8 @@ fn main() {
         /// Probability expressions: terms (e_pk, e_pmu, e_pg, numerator, denominator).
         pub(crate) static EXPRS: &[&[(u8, u8, u8, i128, i128)]] = &[#(#exprs),*];
         pub(crate) const PERSIST: u32 = #persist;
+        /// Support memory mode (0 off).
+        pub(crate) const MEMORY: u8 = #memory;
         #(#fams)*
     };
     let mut header = format!(

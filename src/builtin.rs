@@ -47,6 +47,7 @@ pub fn tables() -> &'static TableSet {
             bond,
             support,
             persist: PERSIST,
+            memory: MEMORY,
             hashes: RULE_HASHES
                 .iter()
                 .zip(RULE_FILES)

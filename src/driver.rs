@@ -278,6 +278,14 @@ pub fn run_pile_observed(
                     rules.set.rules_hash()
                 )));
             }
+            if rules.support_memory() != crate::ruleset::tables::MEMORY_OFF
+                && c.support_hex.is_none()
+                && c.update > 0
+            {
+                return Err(GmlgError::Value(
+                    "these rules use support memory (`memory` in support.rules), but the checkpoint holds no support values: it cannot be continued exactly".into(),
+                ));
+            }
             let st: DriverState = serde_json::from_value(c.driver.clone())
                 .map_err(|e| GmlgError::Value(format!("checkpoint driver state: {e}")))?;
             (Pile::restore(c)?, st, c.csv_bytes)

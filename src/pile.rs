@@ -368,6 +368,10 @@ pub struct Checkpoint {
     pub csv_bytes: u64,
     pub node_hex: String,
     pub hb_hex: String,
+    /// The support values of a rule set with support `memory` (they are part of the state
+    /// then: a node keeps its drawn outcome); absent otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub support_hex: Option<String>,
 }
 
 fn hex(b: &[u8]) -> String {
@@ -410,6 +414,9 @@ impl Pile {
             csv_bytes,
             node_hex: hex(&self.world.node),
             hb_hex: hex(&self.world.hb),
+            support_hex: (rules.support_memory() != crate::ruleset::tables::MEMORY_OFF)
+                .then(|| crate::step::remembered_support(&self.world).map(hex))
+                .flatten(),
         }
     }
 
@@ -433,6 +440,11 @@ impl Pile {
         p.world.invalidate();
         p.world.outflow = c.outflow;
         p.world.outflow_potential = c.outflow_potential;
+        if let Some(sh) = &c.support_hex {
+            let bulk = unhex(sh)
+                .ok_or_else(|| GmlgError::Value("checkpoint support values are corrupt".into()))?;
+            crate::step::restore_support(&mut p.world, bulk)?;
+        }
         p.grains = c.grains;
         p.capped = c.capped;
         Ok(p)

@@ -123,6 +123,12 @@ impl RecordArgs {
         let sel = self
             .selection(experiment)
             .unwrap_or_else(|m| crate::usage(m));
+        if sel.min_lifetime.is_some() && rules.support_memory() != gmlg::ruleset::tables::MEMORY_OFF
+        {
+            bail!(
+                "--record-min-lifetime re-simulates each kept avalanche from its starting state, which does not hold the support memory these rules use (`memory` in support.rules): it cannot be exact; use --record-grains"
+            );
+        }
         let meta = Meta::new(experiment, rules, rules_dir, seed, w, sel.clone(), config);
         let mut sinks: Vec<Box<dyn Sink>> = Vec::new();
         if let Some(p) = &self.record {

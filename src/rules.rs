@@ -233,9 +233,25 @@ impl Rules {
         self.pick_prog(&t.prog, e as usize, rng)
     }
 
+    /// [`Rules::pick`] with the random number `r` given (a counter-based draw) instead of
+    /// taken from a stream.
+    #[inline(always)]
+    pub fn pick_with(&self, t: &Lookup, idx: usize, r: u64) -> u32 {
+        let e = t.entries[idx];
+        if e & DET != 0 {
+            debug_assert!(e != INVALID, "invalid input reached a table");
+            return e & !DET;
+        }
+        Self::pick_draw(&t.prog, e as usize, r)
+    }
+
     #[inline]
-    fn pick_prog(&self, prog: &[u32], mut off: usize, rng: &mut Stream) -> u32 {
-        let r = rng.next_u64();
+    fn pick_prog(&self, prog: &[u32], off: usize, rng: &mut Stream) -> u32 {
+        Self::pick_draw(prog, off, rng.next_u64())
+    }
+
+    #[inline(always)]
+    fn pick_draw(prog: &[u32], mut off: usize, r: u64) -> u32 {
         let hi = (r >> 32) as u32;
         let lo = r & 0xffff_ffff;
         let m = prog[off];
@@ -269,6 +285,17 @@ impl Rules {
     /// incrementally with exactly the result of a full sweep.
     pub fn support_deterministic(&self) -> bool {
         self.support.entries.iter().all(|e| e & DET != 0)
+    }
+
+    /// The support memory mode in effect (`ruleset::tables::MEMORY_*`): the rule set's
+    /// `memory` line, or off when the support table draws no random number (then there is
+    /// nothing to remember and the run is the plain one).
+    pub fn support_memory(&self) -> u8 {
+        if self.support_deterministic() {
+            crate::ruleset::tables::MEMORY_OFF
+        } else {
+            self.set.memory
+        }
     }
 
     /// Whether an entry needs a random number at these parameter values.

@@ -237,6 +237,28 @@ pub(crate) fn run(c: RulesCmd) -> Result<()> {
                         .collect::<String>()
                 );
             }
+            let random_support = c
+                .tables
+                .support
+                .entries
+                .iter()
+                .any(|e| e & gmlg::ruleset::tables::DET == 0);
+            match c.tables.memory {
+                gmlg::ruleset::tables::MEMORY_OFF => {}
+                m => println!(
+                    "  support memory: {}{}",
+                    if m == gmlg::ruleset::tables::MEMORY_INPUTS {
+                        "`memory inputs` (a random outcome is drawn when the node's support input changes, else kept)"
+                    } else {
+                        "`memory` (a random outcome is drawn when the node's support input changes or while it is fluidized, else kept)"
+                    },
+                    if random_support {
+                        ""
+                    } else {
+                        "; no effect here: every support outcome is certain"
+                    }
+                ),
+            }
             Ok(())
         }
         RulesCmd::Show {

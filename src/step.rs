@@ -189,6 +189,36 @@ impl BulkView for [AtomicU8] {
     }
 }
 
+/// Support table index of node (i, j) from its own state and its lower neighbours' values,
+/// or `None` when it is geometry or holds no rest particle (then it is `B_NONE`).
+#[inline(always)]
+fn support_input<B: BulkView + ?Sized>(
+    g: Geo,
+    node: &[u8],
+    hb: &[u8],
+    bulk: &B,
+    i: usize,
+    j: usize,
+) -> Option<usize> {
+    let k = i * g.h + j;
+    let n = node[k];
+    let h = hb[k];
+    if h & GEOM != 0 || (n & CENTRE == 0 && h & 0x3f == 0) {
+        return None;
+    }
+    if i >= 1 && i + 1 < g.w && j >= 1 {
+        return Some(inner_support_index(g, node, hb, bulk, i, k));
+    }
+    let class = |d: usize| -> u8 {
+        match g.below(i, j, d) {
+            Err(true) => 1,
+            Err(false) => 0,
+            Ok(q) => class_at(node, hb, bulk, q),
+        }
+    };
+    Some(support_index(n & FLUID != 0, class(2), class(3), class(4)))
+}
+
 /// Support value of node (i, j) from its own state and its lower neighbours' values.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
@@ -202,31 +232,120 @@ fn support_of<B: BulkView + ?Sized>(
     i: usize,
     j: usize,
 ) -> u8 {
-    let k = i * g.h + j;
-    let n = node[k];
-    let h = hb[k];
-    if h & GEOM != 0 || (n & CENTRE == 0 && h & 0x3f == 0) {
-        return B_NONE;
-    }
-    if i >= 1 && i + 1 < g.w && j >= 1 {
-        let idx = inner_support_index(g, node, hb, bulk, i, k);
-        return match rules.pick(&rules.support, idx, rng) as u8 {
+    match support_input(g, node, hb, bulk, i, j) {
+        None => B_NONE,
+        Some(idx) => match rules.pick(&rules.support, idx, rng) as u8 {
             0 => B_LOOSE,
             b => b,
-        };
+        },
     }
-    let class = |d: usize| -> u8 {
-        match g.below(i, j, d) {
-            Err(true) => 1,
-            Err(false) => 0,
-            Ok(q) => class_at(node, hb, bulk, q),
-        }
+}
+
+/// `SupportMemory::last` of a node that held no rest particle at its last evaluation.
+const NO_INPUT: u16 = u16::MAX;
+
+/// What a support rule set with `memory` keeps between updates (allocated only then): per
+/// node the support input of its last evaluation, whose outcome is the node's bulk value;
+/// and the fluidized nodes with a random outcome (mode `memory`: redrawn in every update,
+/// so the incremental sweep visits them even when nothing changed).
+#[derive(Clone, Debug, Default)]
+pub struct SupportMemory {
+    last: Vec<u16>,
+    revisit: Vec<usize>,
+}
+
+/// One support evaluation with memory: the rules, the mode, and the counter-based draw's key.
+struct MemCtx<'a> {
+    rules: &'a Rules,
+    mode: u8,
+    seed: u64,
+    update: u64,
+    last: &'a mut [u16],
+    revisit: &'a mut Vec<usize>,
+}
+
+/// The random number of node `k`'s support draw in update `update`: a hash of (seed,
+/// update, node), so the order in which nodes are visited does not matter.
+#[inline(always)]
+fn memory_draw(seed: u64, update: u64, k: usize) -> u64 {
+    use crate::rng::splitmix;
+    splitmix(seed ^ splitmix(update ^ splitmix(k as u64 ^ 0x5355_5050_4f52_5400)))
+}
+
+/// Support value of node (i, j) with memory: a certain outcome as always; a random one is
+/// drawn when the node's support input differs from its last evaluation's (it newly holds
+/// rest particles, its own flag or a lower neighbour's class changed) or, in mode `memory`,
+/// while the node is fluidized; otherwise the node keeps its value (`bulk` at `k`, not yet
+/// overwritten in this sweep).
+#[inline(always)]
+fn support_mem<B: BulkView + ?Sized>(
+    g: Geo,
+    node: &[u8],
+    hb: &[u8],
+    bulk: &B,
+    m: &mut MemCtx,
+    i: usize,
+    j: usize,
+) -> u8 {
+    use crate::ruleset::tables::MEMORY_FLUID;
+    let k = i * g.h + j;
+    let Some(idx) = support_input(g, node, hb, bulk, i, j) else {
+        m.last[k] = NO_INPUT;
+        return B_NONE;
     };
-    let idx = support_index(n & FLUID != 0, class(2), class(3), class(4));
-    match rules.pick(&rules.support, idx, rng) as u8 {
-        0 => B_LOOSE,
-        b => b,
+    let e = m.rules.support.entries[idx];
+    let v = if e & DET != 0 {
+        (e & !DET) as u8
+    } else {
+        let redraw = idx & 1 == 1 && m.mode == MEMORY_FLUID;
+        if redraw {
+            m.revisit.push(k);
+        }
+        if m.last[k] == idx as u16 && !redraw {
+            return bulk.at(k);
+        }
+        m.rules
+            .pick_with(&m.rules.support, idx, memory_draw(m.seed, m.update, k)) as u8
+    };
+    m.last[k] = idx as u16;
+    if v == 0 { B_LOOSE } else { v }
+}
+
+/// The full support sweep with memory, row by row (the draws are counter-based: the order
+/// does not matter). Rebuilds the revisit list. Returns the number of loose nodes.
+#[allow(clippy::too_many_arguments)]
+fn support_sweep_mem(
+    g: Geo,
+    node: &[u8],
+    hb: &[u8],
+    bulk: &mut [u8],
+    mem: &mut SupportMemory,
+    rules: &Rules,
+    seed: u64,
+    update: u64,
+) -> u64 {
+    mem.revisit.clear();
+    let mut m = MemCtx {
+        rules,
+        mode: rules.support_memory(),
+        seed,
+        update,
+        last: &mut mem.last,
+        revisit: &mut mem.revisit,
+    };
+    let mut loose = 0;
+    for j in 0..g.h {
+        for parity in 0..2 {
+            let mut i = parity;
+            while i < g.w {
+                let b = support_mem(g, node, hb, &*bulk, &mut m, i, j);
+                bulk[i * g.h + j] = b;
+                loose += (b == B_LOOSE) as u64;
+                i += 2;
+            }
+        }
     }
+    loose
 }
 
 /// `support_of` for an inner node and a deterministic support table, without branches on
@@ -446,6 +565,7 @@ fn support_incremental(
     sc: &mut SupportScratch,
     loose: &mut u64,
     newly_loose: &mut Vec<usize>,
+    memory: Option<(u64, u64)>,
 ) {
     let levels = 2 * g.h + 2;
     if sc.buckets.len() != levels {
@@ -474,6 +594,30 @@ fn support_incremental(
         }
         sc.seed_mark[k] = epoch;
     }
+    // With memory: the fluidized nodes of the last evaluation, whose outcome is redrawn
+    // (their state may be unchanged, so they are not dirty); their class is unchanged unless
+    // their value changes.
+    let revisit = match memory {
+        Some(_) => std::mem::take(&mut sc.memory.revisit),
+        None => Vec::new(),
+    };
+    for &k in &revisit {
+        let (i, j) = (k / g.h, k % g.h);
+        let l = 2 * j + (i & 1);
+        if sc.stamp[k] != epoch {
+            sc.stamp[k] = epoch;
+            sc.buckets[l].push(k);
+            lo = lo.min(l);
+        }
+    }
+    let mut mem = memory.map(|(seed, update)| MemCtx {
+        rules,
+        mode: rules.support_memory(),
+        seed,
+        update,
+        last: &mut sc.memory.last,
+        revisit: &mut sc.memory.revisit,
+    });
     let mut dummy = crate::rng::stream(0, 0, 0, 0);
     let mut l = lo;
     while l < levels {
@@ -481,7 +625,10 @@ fn support_incremental(
         for &k in &bucket {
             let (i, j) = (k / g.h, k % g.h);
             let old = bulk[k];
-            let b = support_of(g, node, hb, bulk, rules, &mut dummy, i, j);
+            let b = match mem.as_mut() {
+                Some(m) => support_mem(g, node, hb, &*bulk, m, i, j),
+                None => support_of(g, node, hb, bulk, rules, &mut dummy, i, j),
+            };
             bulk[k] = b;
             *loose = *loose + (b == B_LOOSE) as u64 - (old == B_LOOSE) as u64;
             if b == B_LOOSE && old != B_LOOSE {
@@ -516,6 +663,7 @@ pub struct SupportScratch {
     stamp: Vec<u32>,
     seed_mark: Vec<u32>,
     epoch: u32,
+    memory: SupportMemory,
 }
 
 /// Context bits of node (i, j) from the lower neighbours (see `lattice::CTX_NAMES`).
@@ -1247,17 +1395,29 @@ pub fn ensure_support(w: &mut World, rules: &Rules, seed: u64) -> u64 {
         periodic: w.periodic,
     };
     let n = w.node.len();
+    let memory = rules.support_memory() != crate::ruleset::tables::MEMORY_OFF;
     let sc = &mut w.scratch;
     if sc.bulk.len() != n {
         sc.bulk = vec![0; n];
+        sc.support.memory = SupportMemory::default();
         w.all_dirty = true;
+    }
+    if memory && sc.support.memory.last.len() != n {
+        sc.support.memory = SupportMemory {
+            last: vec![NO_INPUT; n],
+            revisit: Vec::new(),
+        };
     }
     let fresh = w.support_for == Some(w.update) && !w.all_dirty && w.dirty.is_empty();
     if fresh {
         return w.loose;
     }
     let t0 = Instant::now();
-    if w.active_region && rules.support_deterministic() && !w.all_dirty && w.support_for.is_some() {
+    if w.active_region
+        && (memory || rules.support_deterministic())
+        && !w.all_dirty
+        && w.support_for.is_some()
+    {
         let dirty = std::mem::take(&mut w.dirty);
         support_incremental(
             g,
@@ -1269,9 +1429,24 @@ pub fn ensure_support(w: &mut World, rules: &Rules, seed: u64) -> u64 {
             &mut sc.support,
             &mut w.loose,
             &mut w.newly_loose,
+            memory.then_some((seed, w.update)),
         );
         w.dirty = dirty;
         w.dirty.clear();
+    } else if memory {
+        w.loose = support_sweep_mem(
+            g,
+            &w.node,
+            &w.hb,
+            &mut sc.bulk,
+            &mut sc.support.memory,
+            rules,
+            seed,
+            w.update,
+        );
+        w.dirty.clear();
+        w.all_dirty = false;
+        w.act_valid = false;
     } else {
         w.loose = support_full(
             g,
@@ -1566,7 +1741,87 @@ pub fn support_now(w: &World, rules: &Rules, seed: u64) -> (Vec<u8>, u64) {
         h: w.height,
         periodic: w.periodic,
     };
-    let mut bulk = vec![0u8; w.node.len()];
+    let n = w.node.len();
+    if rules.support_memory() != crate::ruleset::tables::MEMORY_OFF {
+        // The values depend on the memory: the world's own when current, else a sweep from
+        // a copy of it (what the next update's support computation gives).
+        let sc = &w.scratch;
+        let have = sc.bulk.len() == n;
+        if have && w.support_for == Some(w.update) && !w.all_dirty && w.dirty.is_empty() {
+            return (sc.bulk.clone(), w.loose);
+        }
+        let mut bulk = if have { sc.bulk.clone() } else { vec![0u8; n] };
+        let mut mem = if have && sc.support.memory.last.len() == n {
+            sc.support.memory.clone()
+        } else {
+            SupportMemory {
+                last: vec![NO_INPUT; n],
+                revisit: Vec::new(),
+            }
+        };
+        let loose = support_sweep_mem(
+            g, &w.node, &w.hb, &mut bulk, &mut mem, rules, seed, w.update,
+        );
+        return (bulk, loose);
+    }
+    let mut bulk = vec![0u8; n];
     let loose = support_full(g, &w.node, &w.hb, &mut bulk, rules, seed, w.update, w.dense);
     (bulk, loose)
+}
+
+/// The support values a rule set with `memory` carries from one update to the next (what a
+/// checkpoint must save to continue exactly): the bulk array of the last support
+/// computation, when it is current for the next update; `None` when there is none.
+pub fn remembered_support(w: &World) -> Option<&[u8]> {
+    let current = w.scratch.bulk.len() == w.node.len()
+        && w.support_for == Some(w.update)
+        && !w.all_dirty
+        && w.dirty.is_empty();
+    current.then_some(&w.scratch.bulk[..])
+}
+
+/// Restore remembered support values (from [`remembered_support`], on the same state):
+/// the memory of every node is its present support input, which is what it was after the
+/// support computation that produced the values. Every fluidized node holding rest
+/// particles is revisited (a superset of the list the run had: a revisit that finds its
+/// input unchanged and no redraw due gives the kept value).
+pub fn restore_support(w: &mut World, bulk: Vec<u8>) -> Result<(), crate::error::GmlgError> {
+    let g = Geo {
+        w: w.width,
+        h: w.height,
+        periodic: w.periodic,
+    };
+    let n = w.node.len();
+    if bulk.len() != n || bulk.iter().any(|&b| b > B_LOOSE || b == 3) {
+        return Err(crate::error::GmlgError::Value(
+            "saved support values are corrupt (wrong size or values)".into(),
+        ));
+    }
+    let mut last = vec![NO_INPUT; n];
+    let mut revisit = Vec::new();
+    for i in 0..g.w {
+        for j in 0..g.h {
+            let k = i * g.h + j;
+            let input = support_input(g, &w.node, &w.hb, &bulk[..], i, j);
+            if input.is_none() != (bulk[k] == B_NONE) {
+                return Err(crate::error::GmlgError::Value(format!(
+                    "saved support values do not match the state at node ({i}, {j})"
+                )));
+            }
+            if let Some(idx) = input {
+                last[k] = idx as u16;
+                if idx & 1 == 1 {
+                    revisit.push(k);
+                }
+            }
+        }
+    }
+    w.loose = bulk.iter().filter(|&&b| b == B_LOOSE).count() as u64;
+    w.scratch.bulk = bulk;
+    w.scratch.support.memory = SupportMemory { last, revisit };
+    w.support_for = Some(w.update);
+    w.all_dirty = false;
+    w.dirty.clear();
+    w.act_valid = false;
+    Ok(())
 }

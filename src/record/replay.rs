@@ -537,6 +537,11 @@ pub fn check_replayable(rec: &Recording, rules: &Rules) -> Result<(), String> {
                 .unwrap_or_else(|| " (built in)".into())
         ));
     }
+    if rules.support_memory() != crate::ruleset::tables::MEMORY_OFF {
+        return Err(
+            "the rule set uses support memory (`memory` in support.rules): a node's support outcome is kept from update to update, and recordings do not save it, so the states between key frames cannot be re-simulated exactly (use --no-verify to render the recorded frames only)".into(),
+        );
+    }
     if rules.params != m.params {
         return Err(format!(
             "recorded with p_k={} p_mu={} p_g={}, the rules given have p_k={} p_mu={} p_g={}",

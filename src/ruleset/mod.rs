@@ -127,6 +127,7 @@ pub fn compile(sources: &[(String, Vec<u8>)]) -> Result<Compiled, Vec<RuleError>
         support: next(),
         exprs: enc.exprs,
         persist,
+        memory: support.memory.map_or(tables::MEMORY_OFF, |(m, _)| m),
         hashes: sources
             .iter()
             .zip(RULE_FILES)

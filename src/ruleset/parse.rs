@@ -279,6 +279,9 @@ pub struct RuleFile {
     pub context: Vec<u8>,
     pub invariants: Vec<Inv>,
     pub persist: Option<(Poly, String, Loc)>,
+    /// Support memory (`memory` line of the support family): 0 off, else a
+    /// `tables::MEMORY_*` mode, with where it was declared.
+    pub memory: Option<(u8, Loc)>,
     pub passes: Vec<Pass>,
     /// Lines of the source, for carets in later (expansion) errors.
     pub lines: Vec<String>,
@@ -810,6 +813,33 @@ impl Parser {
                 self.file.persist = Some((p, text, self.loc(col)));
                 self.block = Block::None;
             }
+            "memory" => {
+                if self.file.family != FamilyKind::Support {
+                    return Err(self.e(first.col, "`memory` belongs to the support family"));
+                }
+                if let Some((_, l)) = self.file.memory {
+                    return Err(self.e(
+                        first.col,
+                        format!("`memory` declared twice (first on line {})", l.line),
+                    ));
+                }
+                let mode = match toks.get(1) {
+                    None => super::tables::MEMORY_FLUID,
+                    Some(t) if t.text == "inputs" => super::tables::MEMORY_INPUTS,
+                    Some(t) => {
+                        return Err(self.e(
+                            t.col,
+                            format!(
+                                "unknown memory mode '{}' (expected `memory` or `memory inputs`)",
+                                t.text
+                            ),
+                        ));
+                    }
+                };
+                self.expect_end(&toks, 2)?;
+                self.file.memory = Some((mode, self.loc(first.col)));
+                self.block = Block::None;
+            }
             "pass" => {
                 let name = toks
                     .get(1)
@@ -922,7 +952,7 @@ impl Parser {
             other => {
                 return Err(self.e(
                     first.col,
-                    format!("unknown directive '{other}' (expected family, symmetry, context, invariants, let, persist, pass, case, each, default, when, or a branch `EXPR -> OUTCOME`)"),
+                    format!("unknown directive '{other}' (expected family, symmetry, context, invariants, let, persist, memory, pass, case, each, default, when, or a branch `EXPR -> OUTCOME`)"),
                 ));
             }
         }
@@ -1579,6 +1609,7 @@ pub fn parse_file(path: &str, bytes: &[u8]) -> Result<RuleFile, RuleError> {
             context: vec![],
             invariants: vec![],
             persist: None,
+            memory: None,
             passes: vec![],
             lines: vec![],
         },

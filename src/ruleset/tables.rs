@@ -12,6 +12,17 @@ use super::poly::Poly;
 pub const DET: u32 = 1 << 31;
 pub const INVALID: u32 = u32::MAX;
 
+/// Support memory off: a random support outcome is drawn anew in every update.
+pub const MEMORY_OFF: u8 = 0;
+/// `memory`: a node's random support outcome is drawn when its support input (own
+/// fluidized flag, lower neighbours' classes) differs from the one of its last evaluation,
+/// when it newly holds rest particles, and in every update while it is fluidized; otherwise
+/// kept.
+pub const MEMORY_FLUID: u8 = 1;
+/// `memory inputs`: drawn only when the support input differs (setting or clearing the
+/// node's own fluidized flag changes it, so a disturbance redraws once at each end).
+pub const MEMORY_INPUTS: u8 = 2;
+
 /// One family's table. Node families: `n_ctx × 64 × 128` entries, index
 /// `(ctx * 64 + hb) * 128 + node`; bond: 48; support: 128.
 #[derive(Clone, Debug, PartialEq, Eq, Default)]
@@ -67,6 +78,8 @@ pub struct TableSet {
     pub support: FamilyTable,
     /// Expression id of the probability that a fluidized flag persists one more update.
     pub persist: u32,
+    /// Support memory mode (`MEMORY_*`).
+    pub memory: u8,
     /// (file name, FNV-1a 64 hash of its bytes), in family order.
     pub hashes: Vec<(String, u64)>,
 }
@@ -117,6 +130,9 @@ impl TableSet {
             }
         }
         w32(&mut out, self.persist);
+        if self.memory != MEMORY_OFF {
+            out.push(self.memory);
+        }
         out
     }
     /// Hash of the whole rule set (its files' bytes), as recorded in run outputs.

@@ -1,0 +1,344 @@
+//! Support memory (`memory` in support.rules, docs/CALIBRATION.md round 8): a node's random
+//! support outcome is drawn when its support input changes (or while it is fluidized) and
+//! kept otherwise; without the line, runs are what they were before the lever existed.
+
+mod common;
+use common::gmlg;
+use gmlg::driver::{RunOptions, Warmup, run_pile};
+use gmlg::pile::{Pile, PileConfig};
+use gmlg::ruleset::lattice::NodeState;
+use gmlg::{Params, Rules, World};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("gmlg-memory-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A copy of `rules/` with `support.rules` replaced by `support`.
+fn rule_dir(name: &str, support: &str) -> PathBuf {
+    let d = tmp(name);
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("rules");
+    for e in std::fs::read_dir(&src).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "rules") {
+            std::fs::copy(&p, d.join(p.file_name().unwrap())).unwrap();
+        }
+    }
+    std::fs::write(d.join("support.rules"), support).unwrap();
+    d
+}
+
+fn default_support() -> String {
+    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("rules/support.rules"))
+        .unwrap()
+}
+
+/// The default support rules with the perch holding with `hold` (else loose), plus `extra`
+/// lines before the first case (e.g. `memory`).
+fn perch_support(hold: &str, extra: &str) -> String {
+    let s = default_support();
+    let old = "  when undisturbed S=strong SE=firm SW=none,fbulk,fperched\n  1 -> perched";
+    assert!(
+        s.contains(old),
+        "rules/support.rules changed: update this test"
+    );
+    let s = s.replace(
+        old,
+        &format!(
+            "  when undisturbed S=strong SE=firm SW=none,fbulk,fperched\n  {hold} -> perched\n  1-({hold}) -> loose"
+        ),
+    );
+    let at = s.find("\ncase ").unwrap();
+    format!("{}\n{extra}\n{}", &s[..at], &s[at..])
+}
+
+fn fnv(path: &Path) -> String {
+    format!(
+        "{:016x}",
+        gmlg::ruleset::tables::fnv1a(&std::fs::read(path).unwrap())
+    )
+}
+
+/// Without `memory`, runs are bit-identical to the engine before the lever: the hashes of
+/// `grains.csv` below were made with the main-branch binary of 2026-12-13 (commit 0219f13)
+/// for the built-in rules and for round 7's random-support V7hg, with active-region and
+/// full updates.
+#[test]
+fn without_memory_runs_are_unchanged() {
+    let v7hg = rule_dir(
+        "v7hg",
+        &std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/calib7/V7hg-support.rules"),
+        )
+        .unwrap(),
+    );
+    let out = tmp("off-out");
+    let base = [
+        "pile",
+        "--size",
+        "16",
+        "--grains",
+        "200",
+        "--warmup",
+        "0",
+        "--pmu",
+        "0.34",
+        "--threads",
+        "1",
+        "--quiet",
+        "--force",
+    ];
+    let v = v7hg.to_str().unwrap();
+    for (extra, want) in [
+        (vec![], "163672f4276c2916"),
+        (vec!["--rules", v], "fc3f38feffdcca1c"),
+        (vec!["--rules", v, "--full-updates"], "fc3f38feffdcca1c"),
+    ] {
+        let o = out.join("run");
+        let mut args: Vec<&str> = base.to_vec();
+        args.extend(&extra);
+        args.extend(["--out", o.to_str().unwrap()]);
+        let (code, _, err) = gmlg(&args);
+        assert_eq!(code, 0, "{err}");
+        assert_eq!(fnv(&o.join("grains.csv")), want, "gmlg {}", args.join(" "));
+    }
+    // `memory` on a support table without random outcomes changes nothing either.
+    let r = |dir: Option<&Path>| Rules::load(dir, Params::default()).unwrap();
+    let det = rule_dir(
+        "det-memory",
+        &default_support().replacen("\ncase ", "\nmemory\n\ncase ", 1),
+    );
+    assert_eq!(r(Some(&det)).support_memory(), 0);
+    assert_eq!(r(Some(&v7hg)).support_memory(), 0);
+    let drop = |rules: &Rules| {
+        let mut p = Pile::new(PileConfig::new(12, 5)).unwrap();
+        let g: Vec<_> = (0..120).map(|_| p.drop_grain(rules).unwrap()).collect();
+        (g, p.world.state_hash())
+    };
+    assert_eq!(drop(&r(None)), drop(&r(Some(&det))));
+    for d in [v7hg, det, out] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}
+
+/// A closed-floor lattice with one perched rest particle at (3, 1) (S the floor, SE the
+/// pocket-bulk particle at (4, 1), SW empty); with p_g = 0 nothing ever moves.
+fn perch_world(active: bool) -> (World, usize) {
+    let mut w = World::new(10, 6, false).unwrap();
+    for i in 0..10 {
+        w.set_solid(i, 0);
+    }
+    w.active_region = active;
+    w.set_state(4, 1, NodeState::new(1 << 6, 0));
+    w.set_state(3, 1, NodeState::new(1 << 6, 0));
+    let k = w.idx(3, 1);
+    (w, k)
+}
+
+#[test]
+fn a_remembered_outcome_is_kept_while_the_inputs_stay_the_same() {
+    let params = Params {
+        p_k: 0.5,
+        p_mu: 0.0,
+        p_g: 0.0,
+    };
+    let with = Rules::from_dir(
+        &rule_dir("keep-on", &perch_support("1/2+p_mu/2", "memory")),
+        params,
+    )
+    .unwrap();
+    let without = Rules::from_dir(
+        &rule_dir("keep-off", &perch_support("1/2+p_mu/2", "")),
+        params,
+    )
+    .unwrap();
+    assert_eq!(with.support_memory(), gmlg::ruleset::tables::MEMORY_FLUID);
+    let values = |rules: &Rules, active: bool, seed: u64| {
+        let (mut w, k) = perch_world(active);
+        (0..200)
+            .map(|_| {
+                gmlg::step(&mut w, rules, seed);
+                gmlg::step::support_now(&w, rules, seed).0[k]
+            })
+            .collect::<Vec<u8>>()
+    };
+    let (mut held, mut dropped) = (0, 0);
+    for seed in 1..=8 {
+        let a = values(&with, true, seed);
+        // No creep: one draw, kept for 200 updates (perched = 2, loose = 4).
+        assert!(a.iter().all(|&v| v == a[0]), "seed {seed}: {a:?}");
+        assert!(a[0] == 2 || a[0] == 4);
+        held += (a[0] == 2) as u32;
+        dropped += (a[0] == 4) as u32;
+        // The same with full updates.
+        assert_eq!(a, values(&with, false, seed));
+        // Without memory the hold is redrawn every update: a creep.
+        let b = values(&without, true, seed);
+        assert!(b.contains(&2) && b.contains(&4), "seed {seed}: {b:?}");
+    }
+    assert!(
+        held > 0 && dropped > 0,
+        "8 seeds, held {held}, dropped {dropped}"
+    );
+    // Removing the support (the input changes) makes the node loose; putting it back redraws.
+    let (mut w, k) = perch_world(true);
+    let mut seen = std::collections::BTreeSet::new();
+    for _ in 0..40 {
+        w.set_state(4, 1, NodeState::new(0, 0));
+        gmlg::step(&mut w, &with, 3);
+        assert_eq!(gmlg::step::support_now(&w, &with, 3).0[k], 4);
+        w.set_state(4, 1, NodeState::new(1 << 6, 0));
+        gmlg::step(&mut w, &with, 3);
+        seen.insert(gmlg::step::support_now(&w, &with, 3).0[k]);
+    }
+    assert_eq!(seen.into_iter().collect::<Vec<_>>(), vec![2, 4]);
+}
+
+fn run(
+    rules: &Rules,
+    dir: &Path,
+    threads: usize,
+    full: bool,
+    stop_after: Option<u64>,
+    resume: bool,
+) -> String {
+    let mut cfg = PileConfig::new(14, 7);
+    cfg.full_updates = full;
+    let opts = RunOptions {
+        cfg,
+        grains: 150,
+        warmup: Warmup::Grains(100),
+        out: dir.to_path_buf(),
+        checkpoint_every: Duration::from_secs(3600),
+        rules_dir: None,
+        threads,
+    };
+    let stop = AtomicBool::new(false);
+    let ck = resume.then(|| gmlg::driver::read_checkpoint(dir).unwrap());
+    if !resume {
+        gmlg::driver::prepare_out_dir(dir, true).unwrap();
+    }
+    let progress = |done: u64, _t: u64, warming: bool| {
+        if let Some(k) = stop_after
+            && !warming
+            && done >= k
+        {
+            stop.store(true, Ordering::Relaxed);
+        }
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
+    pool.install(|| run_pile(&opts, rules, ck, &stop, &progress))
+        .unwrap();
+    std::fs::read_to_string(dir.join("grains.csv")).unwrap()
+}
+
+#[test]
+fn memory_runs_do_not_depend_on_threads_active_region_or_resume() {
+    let params = Params {
+        p_k: 0.5,
+        p_mu: 0.34,
+        p_g: 0.2,
+    };
+    // V7hg's random fluidized cases (redrawn while fluidized) and a random perch.
+    let mut s = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/calib7/V7hg-support.rules"),
+    )
+    .unwrap();
+    s = s.replace(
+        "  when undisturbed S=strong SE=firm SW=none,fbulk,fperched\n  1 -> perched",
+        "  when undisturbed S=strong SE=firm SW=none,fbulk,fperched\n  1/2+p_mu/2 -> perched\n  1/2-p_mu/2 -> loose",
+    );
+    let s = s.replacen("\ncase ", "\nmemory\n\ncase ", 1);
+    let rules = Rules::from_dir(&rule_dir("runs", &s), params).unwrap();
+    assert_ne!(rules.support_memory(), 0);
+    let base = tmp("runs-out");
+    let a = run(&rules, &base.join("a"), 1, false, None, false);
+    assert_eq!(a.lines().count(), 151);
+    assert_eq!(a, run(&rules, &base.join("b"), 2, false, None, false));
+    assert_eq!(a, run(&rules, &base.join("f"), 1, true, None, false));
+    // Interrupted after 60 measured grains: the checkpoint carries the remembered support.
+    let part = run(&rules, &base.join("c"), 1, false, Some(60), false);
+    assert_eq!(part.lines().count(), 61);
+    let ck = std::fs::read_to_string(base.join("c/checkpoint.json")).unwrap();
+    let mut json: serde_json::Value = serde_json::from_str(&ck).unwrap();
+    assert!(json["support_hex"].is_string());
+    std::fs::create_dir_all(base.join("d")).unwrap();
+    for f in ["grains.csv", "checkpoint.json"] {
+        std::fs::copy(base.join("c").join(f), base.join("d").join(f)).unwrap();
+    }
+    assert_eq!(a, run(&rules, &base.join("c"), 2, false, None, true));
+    // A checkpoint without them cannot be continued exactly: refused.
+    json.as_object_mut().unwrap().remove("support_hex");
+    std::fs::write(base.join("d/checkpoint.json"), json.to_string()).unwrap();
+    let c = gmlg::driver::read_checkpoint(&base.join("d")).unwrap();
+    let opts = RunOptions {
+        cfg: PileConfig::new(14, 7),
+        grains: 150,
+        warmup: Warmup::Grains(100),
+        out: base.join("d"),
+        checkpoint_every: Duration::from_secs(3600),
+        rules_dir: None,
+        threads: 1,
+    };
+    let e = match run_pile(
+        &opts,
+        &rules,
+        Some(c),
+        &AtomicBool::new(false),
+        &|_, _, _| {},
+    ) {
+        Ok(_) => panic!("a memory run resumed without its support values is refused"),
+        Err(e) => e,
+    };
+    assert!(e.to_string().contains("support memory"), "{e}");
+    // The silo, active region against full updates.
+    let cfg = gmlg::silo::SiloConfig::new(16, 150, 3);
+    let (w1, s1) = gmlg::silo::run_silo(&cfg, &rules, &|_| {}).unwrap();
+    let full = gmlg::silo::SiloConfig {
+        full_updates: true,
+        ..cfg
+    };
+    let (w2, s2) = gmlg::silo::run_silo(&full, &rules, &|_| {}).unwrap();
+    assert_eq!(w1.state_hash(), w2.state_hash());
+    assert_eq!(format!("{s1:?}"), format!("{s2:?}"));
+    let _ = std::fs::remove_dir_all(base);
+}
+
+#[test]
+fn rules_check_accepts_memory_and_refuses_a_malformed_line() {
+    let ok = rule_dir("check-ok", &perch_support("1/2+p_mu/2", "memory"));
+    let (code, out, err) = gmlg(&["rules", "check", "--rules", ok.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("support memory: `memory`"), "{out}");
+    let inputs = rule_dir("check-inputs", &perch_support("p_mu", "memory inputs"));
+    let (code, out, _) = gmlg(&["rules", "check", "--rules", inputs.to_str().unwrap()]);
+    assert_eq!(code, 0);
+    assert!(out.contains("`memory inputs`"), "{out}");
+    let text = perch_support("1/2+p_mu/2", "memory forever");
+    let line = text.lines().position(|l| l == "memory forever").unwrap() + 1;
+    let bad = rule_dir("check-bad", &text);
+    let (code, _, err) = gmlg(&["rules", "check", "--rules", bad.to_str().unwrap()]);
+    assert_ne!(code, 0);
+    let at = format!("support.rules:{line}:8: unknown memory mode 'forever'");
+    assert!(err.contains(&at), "want {at} in: {err}");
+    let twice = perch_support("1/2+p_mu/2", "memory\nmemory");
+    let line2 = twice.lines().position(|l| l == "memory").unwrap() + 2;
+    let bad2 = rule_dir("check-twice", &twice);
+    let (code, _, err) = gmlg(&["rules", "check", "--rules", bad2.to_str().unwrap()]);
+    assert_ne!(code, 0);
+    assert!(
+        err.contains(&format!("support.rules:{line2}:1: `memory` declared twice")),
+        "{err}"
+    );
+    for d in [ok, inputs, bad, bad2] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}
