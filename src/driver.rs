@@ -278,12 +278,15 @@ pub fn run_pile_observed(
                     rules.set.rules_hash()
                 )));
             }
-            if rules.support_memory() != crate::ruleset::tables::MEMORY_OFF
-                && c.support_hex.is_none()
+            let mode = rules.support_memory();
+            if mode != crate::ruleset::tables::MEMORY_OFF
                 && c.update > 0
+                && (c.support_hex.is_none()
+                    || (mode == crate::ruleset::tables::MEMORY_CONTACTS)
+                        != c.support_draws_hex.is_some())
             {
                 return Err(GmlgError::Value(
-                    "these rules use support memory (`memory` in support.rules), but the checkpoint holds no support values: it cannot be continued exactly".into(),
+                    "these rules use support memory (`memory` in support.rules), but the checkpoint does not hold the remembered support values (or draws) they need: it cannot be continued exactly".into(),
                 ));
             }
             let st: DriverState = serde_json::from_value(c.driver.clone())

@@ -372,6 +372,9 @@ pub struct Checkpoint {
     /// then: a node keeps its drawn outcome); absent otherwise.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub support_hex: Option<String>,
+    /// With `memory contacts`: each node's random number (8 bytes little-endian per node).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub support_draws_hex: Option<String>,
 }
 
 fn hex(b: &[u8]) -> String {
@@ -399,6 +402,9 @@ impl Pile {
         driver: serde_json::Value,
         csv_bytes: u64,
     ) -> Checkpoint {
+        let remembered = (rules.support_memory() != crate::ruleset::tables::MEMORY_OFF)
+            .then(|| crate::step::remembered_support(&self.world))
+            .flatten();
         Checkpoint {
             magic: "gmlg-pile-checkpoint".into(),
             version: crate::VERSION.into(),
@@ -414,9 +420,10 @@ impl Pile {
             csv_bytes,
             node_hex: hex(&self.world.node),
             hb_hex: hex(&self.world.hb),
-            support_hex: (rules.support_memory() != crate::ruleset::tables::MEMORY_OFF)
-                .then(|| crate::step::remembered_support(&self.world).map(hex))
-                .flatten(),
+            support_hex: remembered.map(|(b, _)| hex(b)),
+            support_draws_hex: remembered.and_then(|(_, d)| {
+                d.map(|d| hex(&d.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>()))
+            }),
         }
     }
 
@@ -443,7 +450,20 @@ impl Pile {
         if let Some(sh) = &c.support_hex {
             let bulk = unhex(sh)
                 .ok_or_else(|| GmlgError::Value("checkpoint support values are corrupt".into()))?;
-            crate::step::restore_support(&mut p.world, bulk)?;
+            let draws = match &c.support_draws_hex {
+                None => None,
+                Some(h) => Some(
+                    unhex(h)
+                        .filter(|b| b.len().is_multiple_of(8))
+                        .ok_or_else(|| {
+                            GmlgError::Value("checkpoint support draws are corrupt".into())
+                        })?
+                        .chunks(8)
+                        .map(|c| u64::from_le_bytes(c.try_into().expect("8 bytes")))
+                        .collect(),
+                ),
+            };
+            crate::step::restore_support(&mut p.world, bulk, draws)?;
         }
         p.grains = c.grains;
         p.capped = c.capped;

@@ -249,6 +249,8 @@ pub(crate) fn run(c: RulesCmd) -> Result<()> {
                     "  support memory: {}{}",
                     if m == gmlg::ruleset::tables::MEMORY_INPUTS {
                         "`memory inputs` (a random outcome is drawn when the node's support input changes, else kept)"
+                    } else if m == gmlg::ruleset::tables::MEMORY_CONTACTS {
+                        "`memory contacts` (a node's random number is drawn when its contacts change, fluidization aside, and every outcome is read with it)"
                     } else {
                         "`memory` (a random outcome is drawn when the node's support input changes or while it is fluidized, else kept)"
                     },

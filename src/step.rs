@@ -248,10 +248,39 @@ const NO_INPUT: u16 = u16::MAX;
 /// node the support input of its last evaluation, whose outcome is the node's bulk value;
 /// and the fluidized nodes with a random outcome (mode `memory`: redrawn in every update,
 /// so the incremental sweep visits them even when nothing changed).
+/// In mode `memory contacts`, `last` holds the contact key (`contact_key`) and `draw` the
+/// node's random number.
 #[derive(Clone, Debug, Default)]
 pub struct SupportMemory {
     last: Vec<u16>,
     revisit: Vec<usize>,
+    draw: Vec<u64>,
+}
+
+impl SupportMemory {
+    fn new(n: usize, mode: u8) -> SupportMemory {
+        SupportMemory {
+            last: vec![NO_INPUT; n],
+            revisit: Vec::new(),
+            draw: if mode == crate::ruleset::tables::MEMORY_CONTACTS {
+                vec![0; n]
+            } else {
+                Vec::new()
+            },
+        }
+    }
+}
+
+/// The contacts of a support input: the lower neighbours' classes with the fluidized ones
+/// counted as their calm kind (fbulk as bulk, fperched as perched), without the own flag.
+#[inline(always)]
+fn contact_key(idx: usize) -> u16 {
+    let calm = |c: usize| match c {
+        3 => 2,
+        5 => 4,
+        c => c,
+    };
+    (calm((idx >> 1) & 7) << 1 | calm((idx >> 4) & 7) << 4 | calm((idx >> 7) & 7) << 7) as u16
 }
 
 /// One support evaluation with memory: the rules, the mode, and the counter-based draw's key.
@@ -262,6 +291,7 @@ struct MemCtx<'a> {
     update: u64,
     last: &'a mut [u16],
     revisit: &'a mut Vec<usize>,
+    draw: &'a mut [u64],
 }
 
 /// The random number of node `k`'s support draw in update `update`: a hash of (seed,
@@ -287,12 +317,21 @@ fn support_mem<B: BulkView + ?Sized>(
     i: usize,
     j: usize,
 ) -> u8 {
-    use crate::ruleset::tables::MEMORY_FLUID;
+    use crate::ruleset::tables::{MEMORY_CONTACTS, MEMORY_FLUID};
     let k = i * g.h + j;
     let Some(idx) = support_input(g, node, hb, bulk, i, j) else {
         m.last[k] = NO_INPUT;
         return B_NONE;
     };
+    if m.mode == MEMORY_CONTACTS {
+        let key = contact_key(idx);
+        if m.last[k] != key {
+            m.last[k] = key;
+            m.draw[k] = memory_draw(m.seed, m.update, k);
+        }
+        let v = m.rules.pick_with(&m.rules.support, idx, m.draw[k]) as u8;
+        return if v == 0 { B_LOOSE } else { v };
+    }
     let e = m.rules.support.entries[idx];
     let v = if e & DET != 0 {
         (e & !DET) as u8
@@ -332,6 +371,7 @@ fn support_sweep_mem(
         update,
         last: &mut mem.last,
         revisit: &mut mem.revisit,
+        draw: &mut mem.draw,
     };
     let mut loose = 0;
     for j in 0..g.h {
@@ -617,6 +657,7 @@ fn support_incremental(
         update,
         last: &mut sc.memory.last,
         revisit: &mut sc.memory.revisit,
+        draw: &mut sc.memory.draw,
     });
     let mut dummy = crate::rng::stream(0, 0, 0, 0);
     let mut l = lo;
@@ -1403,10 +1444,7 @@ pub fn ensure_support(w: &mut World, rules: &Rules, seed: u64) -> u64 {
         w.all_dirty = true;
     }
     if memory && sc.support.memory.last.len() != n {
-        sc.support.memory = SupportMemory {
-            last: vec![NO_INPUT; n],
-            revisit: Vec::new(),
-        };
+        sc.support.memory = SupportMemory::new(n, rules.support_memory());
     }
     let fresh = w.support_for == Some(w.update) && !w.all_dirty && w.dirty.is_empty();
     if fresh {
@@ -1754,10 +1792,7 @@ pub fn support_now(w: &World, rules: &Rules, seed: u64) -> (Vec<u8>, u64) {
         let mut mem = if have && sc.support.memory.last.len() == n {
             sc.support.memory.clone()
         } else {
-            SupportMemory {
-                last: vec![NO_INPUT; n],
-                revisit: Vec::new(),
-            }
+            SupportMemory::new(n, rules.support_memory())
         };
         let loose = support_sweep_mem(
             g, &w.node, &w.hb, &mut bulk, &mut mem, rules, seed, w.update,
@@ -1771,21 +1806,30 @@ pub fn support_now(w: &World, rules: &Rules, seed: u64) -> (Vec<u8>, u64) {
 
 /// The support values a rule set with `memory` carries from one update to the next (what a
 /// checkpoint must save to continue exactly): the bulk array of the last support
-/// computation, when it is current for the next update; `None` when there is none.
-pub fn remembered_support(w: &World) -> Option<&[u8]> {
+/// computation, when it is current for the next update, and in mode `memory contacts` the
+/// nodes' random numbers; `None` when there is none.
+pub fn remembered_support(w: &World) -> Option<(&[u8], Option<&[u64]>)> {
     let current = w.scratch.bulk.len() == w.node.len()
         && w.support_for == Some(w.update)
         && !w.all_dirty
         && w.dirty.is_empty();
-    current.then_some(&w.scratch.bulk[..])
+    let draw = &w.scratch.support.memory.draw;
+    current.then_some((
+        &w.scratch.bulk[..],
+        (draw.len() == w.node.len()).then_some(&draw[..]),
+    ))
 }
 
 /// Restore remembered support values (from [`remembered_support`], on the same state):
-/// the memory of every node is its present support input, which is what it was after the
-/// support computation that produced the values. Every fluidized node holding rest
-/// particles is revisited (a superset of the list the run had: a revisit that finds its
-/// input unchanged and no redraw due gives the kept value).
-pub fn restore_support(w: &mut World, bulk: Vec<u8>) -> Result<(), crate::error::GmlgError> {
+/// the memory of every node is its present support input (or its contact key), which is
+/// what it was after the support computation that produced the values. Every fluidized node
+/// holding rest particles is revisited (a superset of the list the run had: a revisit that
+/// finds its input unchanged and no redraw due gives the kept value).
+pub fn restore_support(
+    w: &mut World,
+    bulk: Vec<u8>,
+    draw: Option<Vec<u64>>,
+) -> Result<(), crate::error::GmlgError> {
     let g = Geo {
         w: w.width,
         h: w.height,
@@ -1809,7 +1853,11 @@ pub fn restore_support(w: &mut World, bulk: Vec<u8>) -> Result<(), crate::error:
                 )));
             }
             if let Some(idx) = input {
-                last[k] = idx as u16;
+                last[k] = if draw.is_some() {
+                    contact_key(idx)
+                } else {
+                    idx as u16
+                };
                 if idx & 1 == 1 {
                     revisit.push(k);
                 }
@@ -1818,7 +1866,16 @@ pub fn restore_support(w: &mut World, bulk: Vec<u8>) -> Result<(), crate::error:
     }
     w.loose = bulk.iter().filter(|&&b| b == B_LOOSE).count() as u64;
     w.scratch.bulk = bulk;
-    w.scratch.support.memory = SupportMemory { last, revisit };
+    if draw.as_ref().is_some_and(|d| d.len() != n) {
+        return Err(crate::error::GmlgError::Value(
+            "saved support draws have the wrong size".into(),
+        ));
+    }
+    w.scratch.support.memory = SupportMemory {
+        last,
+        revisit,
+        draw: draw.unwrap_or_default(),
+    };
     w.support_for = Some(w.update);
     w.all_dirty = false;
     w.dirty.clear();

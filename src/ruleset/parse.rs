@@ -826,11 +826,12 @@ impl Parser {
                 let mode = match toks.get(1) {
                     None => super::tables::MEMORY_FLUID,
                     Some(t) if t.text == "inputs" => super::tables::MEMORY_INPUTS,
+                    Some(t) if t.text == "contacts" => super::tables::MEMORY_CONTACTS,
                     Some(t) => {
                         return Err(self.e(
                             t.col,
                             format!(
-                                "unknown memory mode '{}' (expected `memory` or `memory inputs`)",
+                                "unknown memory mode '{}' (expected `memory`, `memory inputs` or `memory contacts`)",
                                 t.text
                             ),
                         ));

@@ -22,6 +22,12 @@ pub const MEMORY_FLUID: u8 = 1;
 /// `memory inputs`: drawn only when the support input differs (setting or clearing the
 /// node's own fluidized flag changes it, so a disturbance redraws once at each end).
 pub const MEMORY_INPUTS: u8 = 2;
+/// `memory contacts`: each node keeps a random number, drawn when its contacts change (it
+/// newly holds rest particles, or a lower neighbour's class changes other than by being
+/// fluidized or calming down: fbulk counts as bulk, fperched as perched, and the node's own
+/// flag is left out); every outcome, random or not, is read from the table with that
+/// number. A contact that held through a disturbance is as strong afterwards.
+pub const MEMORY_CONTACTS: u8 = 3;
 
 /// One family's table. Node families: `n_ctx × 64 × 128` entries, index
 /// `(ctx * 64 + hb) * 128 + node`; bond: 48; support: 128.
