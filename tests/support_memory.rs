@@ -157,7 +157,19 @@ fn a_remembered_outcome_is_kept_while_the_inputs_stay_the_same() {
         params,
     )
     .unwrap();
+    let contacts = Rules::from_dir(
+        &rule_dir(
+            "keep-contacts",
+            &perch_support("1/2+p_mu/2", "memory contacts"),
+        ),
+        params,
+    )
+    .unwrap();
     assert_eq!(with.support_memory(), gmlg::ruleset::tables::MEMORY_FLUID);
+    assert_eq!(
+        contacts.support_memory(),
+        gmlg::ruleset::tables::MEMORY_CONTACTS
+    );
     let values = |rules: &Rules, active: bool, seed: u64| {
         let (mut w, k) = perch_world(active);
         (0..200)
@@ -177,6 +189,8 @@ fn a_remembered_outcome_is_kept_while_the_inputs_stay_the_same() {
         dropped += (a[0] == 4) as u32;
         // The same with full updates.
         assert_eq!(a, values(&with, false, seed));
+        let c = values(&contacts, true, seed);
+        assert!(c.iter().all(|&v| v == c[0]), "seed {seed}: {c:?}");
         // Without memory the hold is redrawn every update: a creep.
         let b = values(&without, true, seed);
         assert!(b.contains(&2) && b.contains(&4), "seed {seed}: {b:?}");
@@ -242,6 +256,21 @@ fn run(
 
 #[test]
 fn memory_runs_do_not_depend_on_threads_active_region_or_resume() {
+    let runs: Vec<String> = ["memory", "memory inputs", "memory contacts"]
+        .iter()
+        .map(|m| memory_run_checks(m))
+        .collect();
+    // The three modes are different dynamics.
+    assert_ne!(runs[0], runs[1]);
+    assert_ne!(runs[0], runs[2]);
+    assert_ne!(runs[1], runs[2]);
+}
+
+/// One memory mode: grains.csv of a pile run, checked to be the same on 1 and 2 threads,
+/// with full updates and after an interrupted run is resumed; a checkpoint without the
+/// remembered values is refused; the silo is the same with full updates.
+fn memory_run_checks(mode: &str) -> String {
+    let name = mode.replace(' ', "-");
     let params = Params {
         p_k: 0.5,
         p_mu: 0.34,
@@ -256,10 +285,10 @@ fn memory_runs_do_not_depend_on_threads_active_region_or_resume() {
         "  when undisturbed S=strong SE=firm SW=none,fbulk,fperched\n  1 -> perched",
         "  when undisturbed S=strong SE=firm SW=none,fbulk,fperched\n  1/2+p_mu/2 -> perched\n  1/2-p_mu/2 -> loose",
     );
-    let s = s.replacen("\ncase ", "\nmemory\n\ncase ", 1);
-    let rules = Rules::from_dir(&rule_dir("runs", &s), params).unwrap();
+    let s = s.replacen("\ncase ", &format!("\n{mode}\n\ncase "), 1);
+    let rules = Rules::from_dir(&rule_dir(&format!("runs-{name}"), &s), params).unwrap();
     assert_ne!(rules.support_memory(), 0);
-    let base = tmp("runs-out");
+    let base = tmp(&format!("runs-out-{name}"));
     let a = run(&rules, &base.join("a"), 1, false, None, false);
     assert_eq!(a.lines().count(), 151);
     assert_eq!(a, run(&rules, &base.join("b"), 2, false, None, false));
@@ -270,6 +299,11 @@ fn memory_runs_do_not_depend_on_threads_active_region_or_resume() {
     let ck = std::fs::read_to_string(base.join("c/checkpoint.json")).unwrap();
     let mut json: serde_json::Value = serde_json::from_str(&ck).unwrap();
     assert!(json["support_hex"].is_string());
+    assert_eq!(
+        json["support_draws_hex"].is_string(),
+        mode == "memory contacts",
+        "{mode}"
+    );
     std::fs::create_dir_all(base.join("d")).unwrap();
     for f in ["grains.csv", "checkpoint.json"] {
         std::fs::copy(base.join("c").join(f), base.join("d").join(f)).unwrap();
@@ -310,6 +344,7 @@ fn memory_runs_do_not_depend_on_threads_active_region_or_resume() {
     assert_eq!(w1.state_hash(), w2.state_hash());
     assert_eq!(format!("{s1:?}"), format!("{s2:?}"));
     let _ = std::fs::remove_dir_all(base);
+    a
 }
 
 #[test]
