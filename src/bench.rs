@@ -55,11 +55,14 @@ const GAS_PARAMS: Params = Params {
     p_g: 0.1,
 };
 
-/// Full GMLG update of a periodic gas (all rule families on), million site updates per second.
-pub fn gas_msups(n: usize, threads: usize, reps: usize, steps: u64) -> Stat {
+/// Full GMLG update of a periodic gas (all rule families on), million site updates per second;
+/// `simd`: with the AVX-512 passes where the CPU has them (`World::simd`), else the scalar
+/// stages alone (the same result).
+pub fn gas_msups(n: usize, threads: usize, reps: usize, steps: u64, simd: bool) -> Stat {
     let rules = Rules::builtin(GAS_PARAMS).expect("rules");
     let mut w = World::new(n, n, true).expect("world");
     w.fill_random(0.2, 0.05, 1).expect("fill");
+    w.simd = simd;
     let p = pool(threads);
     p.install(|| crate::step(&mut w, &rules, 1));
     let mut v: Vec<f64> = (0..reps)

@@ -872,9 +872,18 @@ fn bench(a: BenchArgs) -> Result<()> {
                 format!("gas {n}x{n} full update"),
                 "MSUPS",
                 t,
-                gas_msups(n, t, a.reps, steps),
+                gas_msups(n, t, a.reps, steps, true),
             );
         }
+    }
+    if gmlg::step::simd_available() {
+        push(
+            &mut rows,
+            "gas 1024x1024 scalar (--no-simd)".into(),
+            "MSUPS",
+            1,
+            gas_msups(1024, 1, a.reps, 20, false),
+        );
     }
     let rss_before = peak_rss_kb();
     if !a.no_large {
@@ -884,7 +893,7 @@ fn bench(a: BenchArgs) -> Result<()> {
                 "gas 4096x4096 full update".into(),
                 "MSUPS",
                 t,
-                gas_msups(4096, t, a.reps.min(3), 2),
+                gas_msups(4096, t, a.reps.min(3), 2, true),
             );
         }
     }
@@ -952,6 +961,13 @@ fn bench(a: BenchArgs) -> Result<()> {
         lines.push(format!(
             "1024² 1 thread vs C tp: {:.3}× (target ≥ 1.0)",
             o / c
+        ));
+    }
+    if let (Some(o), Some(s)) = (ours1, get("gas 1024x1024 scalar (--no-simd)", 1)) {
+        ratios.insert("gas1024_avx512_vs_scalar".into(), (o / s).into());
+        lines.push(format!(
+            "1024² 1 thread, AVX-512 passes vs scalar: {:.2}×",
+            o / s
         ));
     }
     if let (Some(o), Some(c)) = (ours1, get("C baseline naive 1024x1024", 1)) {

@@ -374,7 +374,6 @@ unsafe fn support_rows(
     rules: &Rules,
     buf: &mut Vec<u8>,
 ) -> u64 {
-    use crate::ruleset::lattice::CENTRE;
     let (w, h) = (g.w, g.h);
     let half = [w.div_ceil(2), w / 2];
     // Row stride (padding column each side, room for a whole last vector), rows 0..=h (row 0
@@ -398,21 +397,8 @@ unsafe fn support_rows(
             plane[r * stride + half[p] + 1] = PRE_SOLID;
         }
     }
-    // Transpose in: column i = 2m + p, row j → plane p, row j + 1, index m + 1; by bands of
-    // rows, so that the rows written stay in the cache.
-    for j0 in (0..h).step_by(TRANSPOSE_ROWS) {
-        let j1 = (j0 + TRANSPOSE_ROWS).min(h);
-        for i in 0..w {
-            let (p, m) = (i & 1, i / 2 + 1);
-            let plane = if p == 0 { &mut *pre_e } else { &mut *pre_o };
-            let (cn, ch) = (&node[i * h + j0..i * h + j1], &hb[i * h + j0..i * h + j1]);
-            for (t, (&n, &x)) in cn.iter().zip(ch).enumerate() {
-                let holds = (x & crate::world::GEOM == 0) & ((n & CENTRE) | (x & 0x3f) != 0);
-                plane[(j0 + t + 1) * stride + m] =
-                    (x >> 6) & PRE_SOLID | (n >> 7) << 1 | (holds as u8) << 2;
-            }
-        }
-    }
+    let parallel = rayon::current_num_threads() > 1 && w * h >= 4 * super::PARALLEL_MIN_NODES;
+    transpose_in(g, node, hb, pre_e, pre_o, stride, parallel);
     if g.periodic {
         // Column −1 ≡ w − 1 (odd), column w ≡ 0 (even); w is even.
         for r in 1..=h {
@@ -501,16 +487,82 @@ unsafe fn support_rows(
             }
         }
     }
-    // Transpose out.
-    for j0 in (0..h).step_by(TRANSPOSE_ROWS) {
+    transpose_out(g, bulk, val_e, val_o, stride, parallel);
+    loose
+}
+
+/// The `pre` planes from the column-major state: column i = 2m + p, row j → plane p, row
+/// j + 1, index m + 1. By bands of rows (so the rows written stay in the cache), on several
+/// threads when `parallel`.
+fn transpose_in(
+    g: Geo,
+    node: &[u8],
+    hb: &[u8],
+    pre_e: &mut [u8],
+    pre_o: &mut [u8],
+    stride: usize,
+    parallel: bool,
+) {
+    use crate::ruleset::lattice::CENTRE;
+    use rayon::prelude::*;
+    let (w, h) = (g.w, g.h);
+    let band = |(b, (ce, co)): (usize, (&mut [u8], &mut [u8]))| {
+        let j0 = b * TRANSPOSE_ROWS;
         let j1 = (j0 + TRANSPOSE_ROWS).min(h);
         for i in 0..w {
             let (p, m) = (i & 1, i / 2 + 1);
-            let plane = if p == 0 { &*val_e } else { &*val_o };
-            for (t, b) in bulk[i * h + j0..i * h + j1].iter_mut().enumerate() {
-                *b = plane[(j0 + t + 1) * stride + m];
+            let plane = if p == 0 { &mut *ce } else { &mut *co };
+            let (cn, ch) = (&node[i * h + j0..i * h + j1], &hb[i * h + j0..i * h + j1]);
+            for (t, (&n, &x)) in cn.iter().zip(ch).enumerate() {
+                let holds = (x & crate::world::GEOM == 0) & ((n & CENTRE) | (x & 0x3f) != 0);
+                plane[t * stride + m] = (x >> 6) & PRE_SOLID | (n >> 7) << 1 | (holds as u8) << 2;
             }
         }
+    };
+    let rows = TRANSPOSE_ROWS * stride;
+    let (e, o) = (&mut pre_e[stride..], &mut pre_o[stride..]);
+    if parallel {
+        e.par_chunks_mut(rows)
+            .zip(o.par_chunks_mut(rows))
+            .enumerate()
+            .for_each(band);
+    } else {
+        e.chunks_mut(rows)
+            .zip(o.chunks_mut(rows))
+            .enumerate()
+            .for_each(band);
     }
-    loose
+}
+
+/// The bulk values back from the planes into the column-major array (by groups of columns,
+/// on several threads when `parallel`).
+fn transpose_out(
+    g: Geo,
+    bulk: &mut [u8],
+    val_e: &[u8],
+    val_o: &[u8],
+    stride: usize,
+    parallel: bool,
+) {
+    use rayon::prelude::*;
+    const COLS: usize = 16;
+    let h = g.h;
+    let group = |(c, cols): (usize, &mut [u8])| {
+        for j0 in (0..h).step_by(TRANSPOSE_ROWS) {
+            let j1 = (j0 + TRANSPOSE_ROWS).min(h);
+            for (q, col) in cols.chunks_mut(h).enumerate() {
+                let i = c * COLS + q;
+                let (p, m) = (i & 1, i / 2 + 1);
+                let plane = if p == 0 { val_e } else { val_o };
+                for (t, b) in col[j0..j1].iter_mut().enumerate() {
+                    *b = plane[(j0 + t + 1) * stride + m];
+                }
+            }
+        }
+    };
+    if parallel {
+        bulk.par_chunks_mut(COLS * h).enumerate().for_each(group);
+    } else {
+        bulk.chunks_mut(COLS * h).enumerate().for_each(group);
+    }
 }
