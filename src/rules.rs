@@ -159,6 +159,9 @@ pub struct Rules {
     /// gravity table every empty node, certainly (no draw): then the node stage may look
     /// both up for every node that is not bulk, without branching on its content.
     pub loose_identity: bool,
+    /// Whether every support entry is certain (`support_deterministic`), computed once: the
+    /// support code asks at every update.
+    support_det: bool,
 }
 
 const ONE: u64 = 1 << 32;
@@ -173,12 +176,14 @@ impl Rules {
             .map(|e| (e.eval(x).clamp(0.0, 1.0) * ONE as f64).round() as u64)
             .collect::<Vec<_>>();
         let persist_thr = thr[set.persist as usize];
+        let support = Lookup::new(&set.support, &thr);
         Ok(Rules {
+            support_det: support.entries.iter().all(|e| e & DET != 0),
             collision: Lookup::new(&set.collision, &thr),
             friction: Lookup::new(&set.friction, &thr),
             gravity: Lookup::new(&set.gravity, &thr),
             bond: Lookup::new(&set.bond, &thr),
-            support: Lookup::new(&set.support, &thr),
+            support,
             friction_ctx: !set.friction.ctx_bits.is_empty(),
             gravity_ctx: !set.gravity.ctx_bits.is_empty(),
             loose_identity: loose_identity(&set),
@@ -284,7 +289,7 @@ impl Rules {
     /// Whether every support entry is certain (no random draw), so support can be updated
     /// incrementally with exactly the result of a full sweep.
     pub fn support_deterministic(&self) -> bool {
-        self.support.entries.iter().all(|e| e & DET != 0)
+        self.support_det
     }
 
     /// The support memory mode in effect (`ruleset::tables::MEMORY_*`): the rule set's
