@@ -575,7 +575,8 @@ fn support_sweep_strips(
 }
 
 /// The full support sweep: by strips when `sweep_strips` allows (in parallel on several
-/// threads), else row by row with the stream of update `update`.
+/// threads), else row by row with the stream of update `update`; with `simd` (the vector
+/// sweep's scratch) by the AVX-512 sweep where the CPU has it.
 #[allow(clippy::too_many_arguments)]
 fn support_full(
     g: Geo,
@@ -586,12 +587,15 @@ fn support_full(
     seed: u64,
     update: u64,
     dense: bool,
-    simd: bool,
+    simd: Option<&mut Vec<u8>>,
 ) -> u64 {
     #[cfg(target_arch = "x86_64")]
-    if simd && simd::available() && rules.support_deterministic() {
+    if let Some(rows) = simd
+        && simd::available()
+        && rules.support_deterministic()
+    {
         // SAFETY: the CPU has AVX-512 F, BW and VBMI.
-        return unsafe { simd::support_sweep(g, node, hb, bulk, rules) };
+        return unsafe { simd::support_sweep(g, node, hb, bulk, rules, rows) };
     }
     let _ = simd;
     let strips = sweep_strips(g, rules);
@@ -1670,7 +1674,7 @@ pub fn ensure_support(w: &mut World, rules: &Rules, seed: u64) -> u64 {
             seed,
             w.update,
             w.dense,
-            w.simd,
+            w.simd.then_some(&mut sc.support_rows),
         );
         w.dirty.clear();
         w.all_dirty = false;
@@ -2004,7 +2008,15 @@ pub fn support_now(w: &World, rules: &Rules, seed: u64) -> (Vec<u8>, u64) {
     }
     let mut bulk = vec![0u8; n];
     let loose = support_full(
-        g, &w.node, &w.hb, &mut bulk, rules, seed, w.update, w.dense, w.simd,
+        g,
+        &w.node,
+        &w.hb,
+        &mut bulk,
+        rules,
+        seed,
+        w.update,
+        w.dense,
+        w.simd.then_some(&mut Vec::new()),
     );
     (bulk, loose)
 }

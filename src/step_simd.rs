@@ -336,7 +336,8 @@ pub(super) unsafe fn node_column(
 /// virtual row below row 0 and a padding column on each side standing for what lies off the
 /// lattice (solid, or nothing below a periodic lattice's row 0, or the wrapped column), then
 /// swept 64 nodes at a time, the support table read by byte permutes, and the values
-/// transposed back. Returns the number of loose nodes. Equals `support_full`'s scalar sweeps
+/// transposed back. `rows` is the scratch for the planes (two bytes per node, kept between
+/// updates). Returns the number of loose nodes. Equals `support_full`'s scalar sweeps
 /// (`tests/engine.rs`).
 ///
 /// # Safety
@@ -348,13 +349,9 @@ pub(super) unsafe fn support_sweep(
     hb: &[u8],
     bulk: &mut [u8],
     rules: &Rules,
+    rows: &mut Vec<u8>,
 ) -> u64 {
-    SUPPORT_ROWS.with_borrow_mut(|buf| unsafe { support_rows(g, node, hb, bulk, rules, buf) })
-}
-
-thread_local! {
-    /// Row-major scratch of the vector support sweep (reused between updates).
-    static SUPPORT_ROWS: std::cell::RefCell<Vec<u8>> = const { std::cell::RefCell::new(Vec::new()) };
+    unsafe { support_rows(g, node, hb, bulk, rules, rows) }
 }
 
 /// Rows per band of the transposes.
@@ -377,33 +374,28 @@ unsafe fn support_rows(
     let (w, h) = (g.w, g.h);
     let half = [w.div_ceil(2), w / 2];
     // Row stride (padding column each side, room for a whole last vector), rows 0..=h (row 0
-    // virtual: below the lattice).
+    // virtual: below the lattice). One byte per node: `pre` in bits 0..2, its value in 3..5.
     let stride = half[0] + 2 + 64;
     let plane = stride * (h + 1);
-    // Planes: pre even, pre odd, bulk even, bulk odd.
-    buf.resize(4 * plane, 0);
-    let (pre, vals) = buf.split_at_mut(2 * plane);
-    let (pre_e, pre_o) = pre.split_at_mut(plane);
-    let (val_e, val_o) = vals.split_at_mut(plane);
+    buf.resize(2 * plane, 0);
+    let (cell_e, cell_o) = buf.split_at_mut(plane);
     // Off the lattice: solid, except below row 0 of a periodic lattice (nothing).
     let below = if g.periodic { 0 } else { PRE_SOLID };
-    pre_e[..stride].fill(below);
-    pre_o[..stride].fill(below);
-    val_e.fill(0);
-    val_o.fill(0);
+    cell_e[..stride].fill(below);
+    cell_o[..stride].fill(below);
     for r in 1..=h {
-        for (p, plane) in [&mut *pre_e, &mut *pre_o].into_iter().enumerate() {
+        for (p, plane) in [&mut *cell_e, &mut *cell_o].into_iter().enumerate() {
             plane[r * stride] = PRE_SOLID;
             plane[r * stride + half[p] + 1] = PRE_SOLID;
         }
     }
     let parallel = rayon::current_num_threads() > 1 && w * h >= 4 * super::PARALLEL_MIN_NODES;
-    transpose_in(g, node, hb, pre_e, pre_o, stride, parallel);
+    transpose_in(g, node, hb, cell_e, cell_o, stride, parallel);
     if g.periodic {
         // Column −1 ≡ w − 1 (odd), column w ≡ 0 (even); w is even.
         for r in 1..=h {
-            pre_o[r * stride] = pre_o[r * stride + half[1]];
-            pre_e[r * stride + half[0] + 1] = pre_e[r * stride + 1];
+            cell_o[r * stride] = cell_o[r * stride + half[1]];
+            cell_e[r * stride + half[0] + 1] = cell_e[r * stride + 1];
         }
     }
     // Support values by sub-table (the lower-left class picks one of 8 tables of 128).
@@ -423,12 +415,12 @@ unsafe fn support_rows(
     let mut lut = [0u8; 64];
     lut[..16].copy_from_slice(&super::CLASS_LUT);
     let lut = unsafe { _mm512_loadu_si512(lut.as_ptr() as *const _) };
-    let class = |pre: &[u8], val: &[u8], at: usize| unsafe {
-        let p = _mm512_loadu_si512(pre[at..at + 64].as_ptr() as *const _);
-        let v = _mm512_loadu_si512(val[at..at + 64].as_ptr() as *const _);
+    // Class of the nodes at `at..at + 64`: CLASS_LUT[solid | fluid << 1 | kind << 2].
+    let class = |cells: &[u8], at: usize| unsafe {
+        let x = _mm512_loadu_si512(cells[at..at + 64].as_ptr() as *const _);
         let x = _mm512_or_si512(
-            _mm512_and_si512(p, set(PRE_SOLID | PRE_FLUID)),
-            _mm512_slli_epi16(_mm512_and_si512(v, set(B_BULK)), 2),
+            _mm512_and_si512(x, set(PRE_SOLID | PRE_FLUID)),
+            _mm512_and_si512(_mm512_srli_epi16(x, 1), set(B_BULK << 2)),
         );
         _mm512_permutexvar_epi8(x, lut)
     };
@@ -444,18 +436,18 @@ unsafe fn support_rows(
                 // Lower neighbours SE, S, SW of lane m (index m + 1 in its row).
                 let (se, s, sw) = if p == 0 {
                     (
-                        class(pre_o, val_o, at - stride),
-                        class(pre_e, val_e, at - stride),
-                        class(pre_o, val_o, at - stride - 1),
+                        class(cell_o, at - stride),
+                        class(cell_e, at - stride),
+                        class(cell_o, at - stride - 1),
                     )
                 } else {
                     (
-                        class(pre_e, val_e, at + 1),
-                        class(pre_o, val_o, at - stride),
-                        class(pre_e, val_e, at),
+                        class(cell_e, at + 1),
+                        class(cell_o, at - stride),
+                        class(cell_e, at),
                     )
                 };
-                let own = if p == 0 { &*pre_e } else { &*pre_o };
+                let own = if p == 0 { &*cell_e } else { &*cell_o };
                 let own = unsafe { _mm512_loadu_si512(own[at..at + 64].as_ptr() as *const _) };
                 let fluid = _mm512_srli_epi16(_mm512_and_si512(own, set(PRE_FLUID)), 1);
                 let low = _mm512_or_si512(
@@ -472,22 +464,28 @@ unsafe fn support_rows(
                 let holds = _mm512_test_epi8_mask(own, set(PRE_HOLDS)) & k;
                 let v = _mm512_maskz_mov_epi8(holds, v);
                 loose += (_mm512_cmpeq_epi8_mask(v, set(super::B_LOOSE)) & k).count_ones() as u64;
-                let out = if p == 0 { &mut *val_e } else { &mut *val_o };
-                unsafe { _mm512_mask_storeu_epi8(out[at..at + 64].as_mut_ptr() as *mut i8, k, v) };
+                let cell = _mm512_or_si512(
+                    _mm512_and_si512(own, set(PRE_SOLID | PRE_FLUID | PRE_HOLDS)),
+                    _mm512_slli_epi16(v, 3),
+                );
+                let out = if p == 0 { &mut *cell_e } else { &mut *cell_o };
+                unsafe {
+                    _mm512_mask_storeu_epi8(out[at..at + 64].as_mut_ptr() as *mut i8, k, cell)
+                };
                 m += len;
             }
             if g.periodic {
                 // The wrapped columns, for the odd columns of this row (p = 0) and the even
                 // ones of the next (p = 1).
                 if p == 0 {
-                    val_e[r * stride + half[0] + 1] = val_e[r * stride + 1];
+                    cell_e[r * stride + half[0] + 1] = cell_e[r * stride + 1];
                 } else {
-                    val_o[r * stride] = val_o[r * stride + half[1]];
+                    cell_o[r * stride] = cell_o[r * stride + half[1]];
                 }
             }
         }
     }
-    transpose_out(g, bulk, val_e, val_o, stride, parallel);
+    transpose_out(g, bulk, cell_e, cell_o, stride, parallel);
     loose
 }
 
@@ -534,7 +532,7 @@ fn transpose_in(
     }
 }
 
-/// The bulk values back from the planes into the column-major array (by groups of columns,
+/// The bulk values (bits 3..5 of the cells) back from the planes into the column-major array (by groups of columns,
 /// on several threads when `parallel`).
 fn transpose_out(
     g: Geo,
@@ -555,7 +553,7 @@ fn transpose_out(
                 let (p, m) = (i & 1, i / 2 + 1);
                 let plane = if p == 0 { val_e } else { val_o };
                 for (t, b) in col[j0..j1].iter_mut().enumerate() {
-                    *b = plane[(j0 + t + 1) * stride + m];
+                    *b = plane[(j0 + t + 1) * stride + m] >> 3;
                 }
             }
         }

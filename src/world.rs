@@ -92,6 +92,8 @@ pub(crate) struct Scratch {
     pub prev_node: Vec<u8>,
     pub prev_hb: Vec<u8>,
     pub support: crate::step::SupportScratch,
+    /// Row-major planes of the AVX-512 support sweep.
+    pub support_rows: Vec<u8>,
 }
 
 /// Conserved and dissipated quantities of a state.
