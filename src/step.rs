@@ -1204,7 +1204,7 @@ fn bond_row(
                     }
                 }
             }
-            bond_fast(b, o, rng, x, base, col.off);
+            bond_fast(b, o, rng, x, base, col.off, 7);
             return;
         }
     }
@@ -1224,23 +1224,7 @@ fn bond_fast_drawn(
     x: usize,
     f: u8,
 ) {
-    let BondIn {
-        mid_n, mid_h, bulk, ..
-    } = *b;
-    let (nx, hx) = (mid_n[x], mid_h[x]);
-    let (mx, rx) = (nx & MOVERS, hx & !nx & MOVERS);
-    let bx = 12 * (bulk[x] & B_BULK != 0) as usize;
-    let lx = x - base;
-    let off = col.off;
-    if f & 1 != 0 {
-        bond_fast_d::<0>(b, o, rng, x + off[0], base, lx, mx, rx, bx);
-    }
-    if f & 2 != 0 {
-        bond_fast_d::<1>(b, o, rng, x + off[1], base, lx, mx, rx, bx);
-    }
-    if f & 4 != 0 {
-        bond_fast_d::<2>(b, o, rng, x + off[2], base, lx, mx, rx, bx);
-    }
+    bond_fast(b, o, rng, x, base, col.off, f);
 }
 
 /// Active region: a bond that node (i, j) shares with a static neighbour (directions 3..5)
@@ -1290,8 +1274,8 @@ const fn bond_apply_table() -> [[[u8; 4]; 64]; 3] {
 }
 static BOND_APPLY: [[[u8; 4]; 64]; 3] = bond_apply_table();
 
-/// The three bonds of an inner, non-solid node X (index `x`) in directions 0..2, whose
-/// neighbours lie at `x + off[d]` in the same tile.
+/// The bonds of an inner, non-solid node X (index `x`) in the directions d of `which` (bit
+/// d; 7: all three, 0..2), whose neighbours lie at `x + off[d]` in the same tile.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn bond_fast(
@@ -1301,6 +1285,7 @@ fn bond_fast(
     x: usize,
     base: usize,
     off: [usize; 3],
+    which: u8,
 ) {
     let BondIn {
         mid_n, mid_h, bulk, ..
@@ -1310,9 +1295,15 @@ fn bond_fast(
     let (mx, rx) = (nx & MOVERS, hx & !nx & MOVERS);
     let bx = 12 * (bulk[x] & B_BULK != 0) as usize;
     let lx = x - base;
-    bond_fast_d::<0>(b, o, rng, x + off[0], base, lx, mx, rx, bx);
-    bond_fast_d::<1>(b, o, rng, x + off[1], base, lx, mx, rx, bx);
-    bond_fast_d::<2>(b, o, rng, x + off[2], base, lx, mx, rx, bx);
+    if which & 1 != 0 {
+        bond_fast_d::<0>(b, o, rng, x + off[0], base, lx, mx, rx, bx);
+    }
+    if which & 2 != 0 {
+        bond_fast_d::<1>(b, o, rng, x + off[1], base, lx, mx, rx, bx);
+    }
+    if which & 4 != 0 {
+        bond_fast_d::<2>(b, o, rng, x + off[2], base, lx, mx, rx, bx);
+    }
 }
 
 /// One bond of `bond_fast`: X (output index `lx`, movers `mx`, lone rests `rx`, bulk term
