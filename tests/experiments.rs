@@ -1,5 +1,6 @@
 //! The half-pile driver and the silo: exact accounting, determinism, resume, geometry.
 
+mod common;
 use gmlg::driver::{RunOptions, Warmup, run_pile};
 use gmlg::pile::{Pile, PileConfig, activity, potential};
 use gmlg::{Params, Rules};
@@ -68,32 +69,9 @@ fn run(dir: &std::path::Path, threads: usize, stop_after: Option<u64>, resume: b
         rules_dir: None,
         threads,
     };
-    let stop = AtomicBool::new(false);
-    let ck = if resume {
-        Some(gmlg::driver::read_checkpoint(dir).unwrap())
-    } else {
-        None
-    };
-    if !resume {
-        gmlg::driver::prepare_out_dir(dir, true).unwrap();
-    }
-    let progress = |done: u64, _t: u64, warming: bool| {
-        if let Some(k) = stop_after
-            && !warming
-            && done >= k
-        {
-            stop.store(true, Ordering::Relaxed);
-        }
-    };
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .unwrap();
-    let s = pool
-        .install(|| run_pile(&opts, &r, ck, &stop, &progress))
-        .unwrap();
+    let (s, csv) = common::run_pile_stopping(&opts, &r, threads, stop_after, resume);
     assert_eq!(s.interrupted, stop_after.is_some());
-    std::fs::read_to_string(dir.join("grains.csv")).unwrap()
+    csv
 }
 
 #[test]

@@ -9,7 +9,7 @@ use gmlg::pile::{Pile, PileConfig};
 use gmlg::ruleset::lattice::NodeState;
 use gmlg::{Params, Rules, World};
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 fn tmp(name: &str) -> PathBuf {
@@ -232,26 +232,7 @@ fn run(
         rules_dir: None,
         threads,
     };
-    let stop = AtomicBool::new(false);
-    let ck = resume.then(|| gmlg::driver::read_checkpoint(dir).unwrap());
-    if !resume {
-        gmlg::driver::prepare_out_dir(dir, true).unwrap();
-    }
-    let progress = |done: u64, _t: u64, warming: bool| {
-        if let Some(k) = stop_after
-            && !warming
-            && done >= k
-        {
-            stop.store(true, Ordering::Relaxed);
-        }
-    };
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .unwrap();
-    pool.install(|| run_pile(&opts, rules, ck, &stop, &progress))
-        .unwrap();
-    std::fs::read_to_string(dir.join("grains.csv")).unwrap()
+    common::run_pile_stopping(&opts, rules, threads, stop_after, resume).1
 }
 
 #[test]
