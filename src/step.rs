@@ -643,7 +643,8 @@ fn support_incremental(
     }
     let epoch = sc.epoch;
     let mut lo = levels;
-    for &k in dirty {
+    // Queue node k at its level (once per sweep).
+    let mut enqueue = |sc: &mut SupportScratch, k: usize| {
         let (i, j) = (k / g.h, k % g.h);
         let l = 2 * j + (i & 1);
         if sc.stamp[k] != epoch {
@@ -651,22 +652,17 @@ fn support_incremental(
             sc.buckets[l].push(k);
             lo = lo.min(l);
         }
+    };
+    for &k in dirty {
+        enqueue(sc, k);
         sc.seed_mark[k] = epoch;
     }
     // With memory: the fluidized nodes of the last evaluation, whose outcome is redrawn
     // (their state may be unchanged, so they are not dirty); their class is unchanged unless
     // their value changes.
-    let revisit = match memory {
-        Some(_) => std::mem::take(&mut sc.memory.revisit),
-        None => Vec::new(),
-    };
-    for &k in &revisit {
-        let (i, j) = (k / g.h, k % g.h);
-        let l = 2 * j + (i & 1);
-        if sc.stamp[k] != epoch {
-            sc.stamp[k] = epoch;
-            sc.buckets[l].push(k);
-            lo = lo.min(l);
+    if memory.is_some() {
+        for k in std::mem::take(&mut sc.memory.revisit) {
+            enqueue(sc, k);
         }
     }
     let mut mem = memory.map(|(seed, update)| MemCtx {

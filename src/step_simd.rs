@@ -326,6 +326,14 @@ pub(super) unsafe fn node_column(
     vector
 }
 
+/// Rows per band of the transposes.
+const TRANSPOSE_ROWS: usize = 32;
+
+/// `pre` bits of a node: solid, fluid flag, holds rest particles (and is no geometry).
+const PRE_SOLID: u8 = 1;
+const PRE_FLUID: u8 = 2;
+const PRE_HOLDS: u8 = 4;
+
 /// The support sweep (deterministic support table) with AVX-512, row by row.
 ///
 /// The sweep's dependencies run one level down (level = 2j + i mod 2): the even columns of
@@ -336,8 +344,8 @@ pub(super) unsafe fn node_column(
 /// virtual row below row 0 and a padding column on each side standing for what lies off the
 /// lattice (solid, or nothing below a periodic lattice's row 0, or the wrapped column), then
 /// swept 64 nodes at a time, the support table read by byte permutes, and the values
-/// transposed back. `rows` is the scratch for the planes (two bytes per node, kept between
-/// updates). Returns the number of loose nodes. Equals `support_full`'s scalar sweeps
+/// transposed back. `rows` is the scratch for the planes (about one byte per node, kept
+/// between updates). Returns the number of loose nodes. Equals `support_full`'s scalar sweeps
 /// (`tests/engine.rs`).
 ///
 /// # Safety
@@ -351,34 +359,14 @@ pub(super) unsafe fn support_sweep(
     rules: &Rules,
     rows: &mut Vec<u8>,
 ) -> u64 {
-    unsafe { support_rows(g, node, hb, bulk, rules, rows) }
-}
-
-/// Rows per band of the transposes.
-const TRANSPOSE_ROWS: usize = 32;
-
-/// `pre` bits of a node: solid, fluid flag, holds rest particles (and is no geometry).
-const PRE_SOLID: u8 = 1;
-const PRE_FLUID: u8 = 2;
-const PRE_HOLDS: u8 = 4;
-
-#[target_feature(enable = "avx512f,avx512bw,avx512vbmi")]
-unsafe fn support_rows(
-    g: Geo,
-    node: &[u8],
-    hb: &[u8],
-    bulk: &mut [u8],
-    rules: &Rules,
-    buf: &mut Vec<u8>,
-) -> u64 {
     let (w, h) = (g.w, g.h);
     let half = [w.div_ceil(2), w / 2];
     // Row stride (padding column each side, room for a whole last vector), rows 0..=h (row 0
     // virtual: below the lattice). One byte per node: `pre` in bits 0..2, its value in 3..5.
     let stride = half[0] + 2 + 64;
     let plane = stride * (h + 1);
-    buf.resize(2 * plane, 0);
-    let (cell_e, cell_o) = buf.split_at_mut(plane);
+    rows.resize(2 * plane, 0);
+    let (cell_e, cell_o) = rows.split_at_mut(plane);
     // Off the lattice: solid, except below row 0 of a periodic lattice (nothing).
     let below = if g.periodic { 0 } else { PRE_SOLID };
     cell_e[..stride].fill(below);
