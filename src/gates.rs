@@ -1,13 +1,16 @@
 //! The calibration gates of MODEL.md §10, measured on half-piles:
 //! G1 a stationary half-pile for every p_mu in [0.2, 0.8] (no tower, no flat layer);
 //! G2 mean surface angle ≥ 30° rising with p_mu, the marginal-stability spread growing;
-//! G3 at L ≥ 40 a broad outflow distribution with large quasi-periodic events.
+//! G3 at L ≥ 40 a broad outflow distribution with large quasi-periodic events;
+//! and, on the silo of V1 (seconds), G4 the angle of repose ≥ 30° at every p_mu, rising with
+//! it, the gap to marginal stability widening. The half-pile and the silo disagree at low
+//! friction (calibration round 9), so the pile gates alone cannot tell V1.
 
 use crate::error::GmlgError;
-use crate::pile::{Pile, PileConfig, slope_angle};
+use crate::pile::{Pile, PileConfig, flank_angle};
 use crate::rules::Rules;
 use crate::ruleset::TableSet;
-use crate::silo::{SlopeSample, angles};
+use crate::silo::{SiloConfig, SlopeSample, angles, run_silo};
 use rayon::prelude::*;
 
 /// How much to run.
@@ -21,6 +24,29 @@ pub struct GateConfig {
     pub warmup: Option<u64>,
     pub grains: u64,
     pub seed: u64,
+    /// The silo gate G4 (V1's protocol); `None` skips it.
+    pub silo: Option<SiloGate>,
+}
+
+/// The silo runs of G4: the V1 protocol of `gmlg reproduce --full` (W = 40, 3 runs × 3000
+/// grains at p_mu 0.1 … 0.9), seeds `seed`, `seed + 1`, ….
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct SiloGate {
+    pub width: usize,
+    pub grains: u64,
+    pub p_mu: Vec<f64>,
+    pub runs: u32,
+}
+
+impl SiloGate {
+    pub fn standard() -> SiloGate {
+        SiloGate {
+            width: 40,
+            grains: 3000,
+            p_mu: vec![0.1, 0.3, 0.5, 0.7, 0.9],
+            runs: 3,
+        }
+    }
 }
 
 impl GateConfig {
@@ -33,6 +59,10 @@ impl GateConfig {
             warmup: None,
             grains: 1500,
             seed: 1,
+            silo: Some(SiloGate {
+                runs: 1,
+                ..SiloGate::standard()
+            }),
         }
     }
     pub fn standard() -> GateConfig {
@@ -44,6 +74,7 @@ impl GateConfig {
             warmup: None,
             grains: 4000,
             seed: 1,
+            silo: Some(SiloGate::standard()),
         }
     }
 }
@@ -124,7 +155,7 @@ fn run_one(set: &TableSet, size: usize, p_mu: f64, c: &GateConfig) -> Result<Gat
                 masses.push(r.mass as f64);
                 life += r.lifetime;
                 if g % 5 == 0
-                    && let Some(a) = slope_angle(&p.profile(), 1, 0.6)
+                    && let Some(a) = flank_angle(&p.profile(), 1, 0.6)
                 {
                     samples.push(SlopeSample {
                         grain: g,
@@ -187,6 +218,82 @@ fn run_one(set: &TableSet, size: usize, p_mu: f64, c: &GateConfig) -> Result<Gat
     })
 }
 
+/// What the silo runs at one p_mu showed (means over the runs).
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct SiloGateRun {
+    pub p_mu: f64,
+    pub runs: u32,
+    pub repose: f64,
+    pub marginal: f64,
+    /// Marginal − repose.
+    pub gap: f64,
+    /// Standard deviation of the repose angle over the runs (NaN, `null` in JSON, for one run).
+    pub repose_sd: f64,
+    pub seconds: f64,
+}
+
+/// V1's three criteria on (p_mu, repose, gap) points in rising p_mu, as `gmlg reproduce`
+/// and G4 judge them: every repose angle ≥ 30°; rising (no step down by more than 1°, the
+/// last above the first); the gap at the highest p_mu larger than at the lowest.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct V1Judgement {
+    pub above: bool,
+    pub rising: bool,
+    pub widening: bool,
+}
+
+impl V1Judgement {
+    pub fn of(pts: &[(f64, f64, f64)]) -> V1Judgement {
+        V1Judgement {
+            above: pts.iter().all(|x| x.1 >= 30.0),
+            rising: pts.windows(2).all(|w| w[1].1 >= w[0].1 - 1.0)
+                && pts.last().map(|x| x.1) > pts.first().map(|x| x.1),
+            widening: pts.last().map(|x| x.2) > pts.first().map(|x| x.2),
+        }
+    }
+    pub fn all(&self) -> bool {
+        self.above && self.rising && self.widening
+    }
+}
+
+fn run_silo_gate(
+    set: &TableSet,
+    p_mu: f64,
+    seed: u64,
+    s: &SiloGate,
+    c: &GateConfig,
+) -> Result<Option<(f64, f64)>, GmlgError> {
+    let rules = Rules::new(
+        set.clone(),
+        crate::Params {
+            p_k: c.p_k,
+            p_mu,
+            p_g: c.p_g,
+        },
+    )?;
+    let (_, samples) = run_silo(&SiloConfig::new(s.width, s.grains, seed), &rules, &|_| {})?;
+    Ok(angles(&samples).map(|a| (a.angle_of_repose, a.angle_of_marginal_stability)))
+}
+
+/// What `run_gates` measured and judged.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct GateReport {
+    pub runs: Vec<GateRun>,
+    pub silo: Vec<SiloGateRun>,
+    pub gates: Vec<Gate>,
+}
+
+impl GateConfig {
+    /// Independent runs `run_gates` makes (for a progress bar).
+    pub fn jobs(&self) -> u64 {
+        (self.sizes.len() * self.p_mu.len()) as u64
+            + self
+                .silo
+                .as_ref()
+                .map_or(0, |s| s.p_mu.len() as u64 * s.runs as u64)
+    }
+}
+
 /// Verdict of one gate.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct Gate {
@@ -195,25 +302,77 @@ pub struct Gate {
     pub detail: String,
 }
 
-/// Run every (size, p_mu) pile in parallel and judge the gates.
+/// Run every (size, p_mu) pile and every silo run in parallel and judge the gates;
+/// `progress` is called after each run.
 pub fn run_gates(
     set: &TableSet,
     c: &GateConfig,
     progress: &(dyn Fn() + Sync),
-) -> Result<(Vec<GateRun>, Vec<Gate>), GmlgError> {
+) -> Result<GateReport, GmlgError> {
     let jobs: Vec<(usize, f64)> = c
         .sizes
         .iter()
         .flat_map(|&l| c.p_mu.iter().map(move |&m| (l, m)))
         .collect();
-    let runs: Vec<GateRun> = jobs
-        .par_iter()
-        .map(|&(l, m)| {
-            let r = run_one(set, l, m, c);
-            progress();
-            r
-        })
-        .collect::<Result<_, _>>()?;
+    let silo_jobs: Vec<(f64, u64)> = c.silo.as_ref().map_or(Vec::new(), |s| {
+        s.p_mu
+            .iter()
+            .flat_map(|&m| (0..s.runs as u64).map(move |k| (m, c.seed + k)))
+            .collect()
+    });
+    let (runs, silo_raw) = rayon::join(
+        || {
+            jobs.par_iter()
+                .map(|&(l, m)| {
+                    let r = run_one(set, l, m, c);
+                    progress();
+                    r
+                })
+                .collect::<Result<Vec<GateRun>, _>>()
+        },
+        || {
+            silo_jobs
+                .par_iter()
+                .map(|&(m, seed)| {
+                    let t = std::time::Instant::now();
+                    let s = c.silo.as_ref().expect("silo jobs only with a silo gate");
+                    let r = run_silo_gate(set, m, seed, s, c);
+                    progress();
+                    r.map(|a| (m, a, t.elapsed().as_secs_f64()))
+                })
+                .collect::<Result<Vec<_>, _>>()
+        },
+    );
+    let runs = runs?;
+    let silo_raw = silo_raw?;
+    let mut silo = Vec::new();
+    if let Some(s) = &c.silo {
+        for &m in &s.p_mu {
+            let got: Vec<(f64, f64)> = silo_raw
+                .iter()
+                .filter(|r| r.0 == m)
+                .filter_map(|r| r.1)
+                .collect();
+            let n = got.len().max(1) as f64;
+            let repose = got.iter().map(|a| a.0).sum::<f64>() / n;
+            let marginal = got.iter().map(|a| a.1).sum::<f64>() / n;
+            let sd = if got.len() < 2 {
+                f64::NAN
+            } else {
+                (got.iter().map(|a| (a.0 - repose).powi(2)).sum::<f64>() / (got.len() - 1) as f64)
+                    .sqrt()
+            };
+            silo.push(SiloGateRun {
+                p_mu: m,
+                runs: got.len() as u32,
+                repose: if got.is_empty() { f64::NAN } else { repose },
+                marginal: if got.is_empty() { f64::NAN } else { marginal },
+                gap: marginal - repose,
+                repose_sd: sd,
+                seconds: silo_raw.iter().filter(|r| r.0 == m).map(|r| r.2).sum(),
+            });
+        }
+    }
     let mut gates = Vec::new();
     let bad: Vec<String> = runs
         .iter()
@@ -306,7 +465,50 @@ pub fn run_gates(
         pass: pass3,
         detail: d3,
     });
-    Ok((runs, gates))
+    if runs.is_empty() {
+        // No half-pile was asked for (`--silo-only`): G1–G3 judged nothing.
+        gates.clear();
+    }
+    if let Some(s) = &c.silo {
+        let mut pts: Vec<(f64, f64, f64)> = silo
+            .iter()
+            .filter(|r| r.runs > 0)
+            .map(|r| (r.p_mu, r.repose, r.gap))
+            .collect();
+        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let missing: Vec<String> = silo
+            .iter()
+            .filter(|r| r.runs == 0)
+            .map(|r| format!("{}", r.p_mu))
+            .collect();
+        let j = V1Judgement::of(&pts);
+        gates.push(Gate {
+            name: "G4 silo (V1): repose ≥ 30°, rising with p_mu, widening gap".into(),
+            pass: j.all() && missing.is_empty() && pts.len() >= 2,
+            detail: format!(
+                "W={}, {} run(s) × {} grains: {} (≥30°: {}, rising: {}, widening: {}){}",
+                s.width,
+                s.runs,
+                s.grains,
+                pts.iter()
+                    .map(|(p, a, g)| format!("p_mu {p}: {a:.1}° (+{g:.1}°)"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                j.above,
+                j.rising,
+                j.widening,
+                if missing.is_empty() {
+                    String::new()
+                } else {
+                    format!(
+                        "; no angle (too few slope samples) at p_mu {}",
+                        missing.join(", ")
+                    )
+                }
+            ),
+        });
+    }
+    Ok(GateReport { runs, silo, gates })
 }
 
 pub const G3_CRITERION: &str = "broad: largest droplet ≥ 5% of the mean pile mass and CV of the outflow per grain ≥ 2; large quasi-periodic events: at least 3 droplets ≥ 5% of the mean mass, with intervals whose CV is below 1";

@@ -37,7 +37,7 @@ enum Cmd {
     Pile(PileArgs),
     /// Steady filling of a closed silo: angle of repose and of marginal stability.
     Silo(SiloArgs),
-    /// Run the calibration gates (MODEL.md §10) on a rule set: does it make a pile like the paper's?
+    /// Run the calibration gates on a rule set: G1–G3 of MODEL.md §10 on half-piles (does it make a pile like the paper's?), G4 on the silo of V1 (the angle of repose vs p_mu).
     Gates(GatesArgs),
     /// Reproduce the paper's results V1–V7: run every experiment, analyse, write report.md.
     Reproduce(reproduce_cli::ReproduceArgs),
@@ -249,7 +249,7 @@ spread (mean pre-avalanche slope minus mean slope) larger at the highest p_mu th
 droplet ≥ 5% of the mean pile mass, CV of the outflow per grain ≥ 2, at least 3 such large droplets with intervals of CV < 1."
 )]
 struct GatesArgs {
-    /// A small run (L = 24, p_mu 0.2/0.5/0.8, warm-up to stationarity then 1500 grains): seconds; G3 is not judged.
+    /// A small run (L = 24, p_mu 0.2/0.5/0.8, warm-up to stationarity then 1500 grains; one silo run per p_mu for G4): seconds; G3 is not judged.
     #[arg(long)]
     quick: bool,
     /// Sizes L (comma-separated); default 24,48 (quick: 24).
@@ -272,6 +272,20 @@ struct GatesArgs {
     p_g: f64,
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Only the silo gate G4 (no half-piles, G1–G3 not judged): V1 in seconds.
+    #[arg(long, conflicts_with_all = ["sizes", "quick"])]
+    silo_only: bool,
+    /// Silo runs per p_mu for G4, the angle of repose of V1 (the silo of `gmlg reproduce
+    /// --full`: W = 40, 3000 grains, p_mu 0.1/0.3/0.5/0.7/0.9; seconds); default 3 (quick: 1);
+    /// 0 skips G4.
+    #[arg(long)]
+    silo_runs: Option<u32>,
+    /// Interior width of G4's silo.
+    #[arg(long, default_value_t = 40)]
+    silo_width: usize,
+    /// Grains poured per G4 silo run.
+    #[arg(long, default_value_t = 3000)]
+    silo_grains: u64,
     /// Rule directory to judge (default: the built-in rules).
     #[arg(long)]
     rules: Option<PathBuf>,
@@ -732,6 +746,23 @@ fn gates(a: GatesArgs) -> Result<()> {
     c.p_k = a.p_k;
     c.p_g = a.p_g;
     c.seed = a.seed;
+    if let Some(s) = c.silo.as_mut() {
+        s.runs = a.silo_runs.unwrap_or(s.runs);
+        s.width = a.silo_width;
+        s.grains = a.silo_grains;
+    }
+    if a.silo_only {
+        c.sizes.clear();
+        if a.silo_runs == Some(0) {
+            usage("--silo-only with --silo-runs 0 runs nothing");
+        }
+    }
+    if c.silo.as_ref().is_some_and(|s| s.runs == 0) {
+        c.silo = None;
+    }
+    if c.silo.as_ref().is_some_and(|s| s.width < 8) {
+        usage("--silo-width: the silo needs at least 8 columns");
+    }
     let pa = ParamArgs {
         p_k: a.p_k,
         p_mu: 0.5,
@@ -747,69 +778,98 @@ fn gates(a: GatesArgs) -> Result<()> {
         usage("--sizes: every L must be at least 4");
     }
     let rules = load_rules(&pa)?;
-    let n = (c.sizes.len() * c.p_mu.len()) as u64;
-    let b = bar(n, a.json, "runs");
+    let b = bar(c.jobs(), a.json, "runs");
     b.set_prefix("gates");
     let t = Instant::now();
-    let (runs, gates) =
+    let report =
         pool(a.threads).install(|| gmlg::gates::run_gates(&rules.set, &c, &|| b.inc(1)))?;
     b.finish_and_clear();
+    let (runs, gates) = (&report.runs, &report.gates);
     if a.json {
         println!(
             "{}",
-            serde_json::json!({"config": c, "runs": runs, "gates": gates, "rules_hash": format!("{:016x}", rules.set.rules_hash()), "seconds": t.elapsed().as_secs_f64()})
+            serde_json::json!({"config": c, "runs": runs, "silo": report.silo, "gates": gates, "rules_hash": format!("{:016x}", rules.set.rules_hash()), "seconds": t.elapsed().as_secs_f64()})
         );
         return Ok(());
     }
     println!(
-        "gmlg gates on {} (rules hash {:016x}), p_k={} p_g={}, warm-up {} + {} grains per run, {:.0} s",
+        "gmlg gates on {} (rules hash {:016x}), p_k={} p_g={}, {:.0} s",
         a.rules
             .as_ref()
             .map_or("built-in rules".to_string(), |p| p.display().to_string()),
         rules.set.rules_hash(),
         c.p_k,
         c.p_g,
-        c.warmup.map_or(
-            "to stationarity (`--warmup auto`)".to_string(),
-            |w| format!("to stationarity, at most {w}")
-        ),
-        c.grains,
         t.elapsed().as_secs_f64()
     );
-    println!(
-        "{:>4} {:>5} {:>6} {:>7} {:>7} {:>8} {:>7} {:>8} {:>7} {:>6} {:>6} {:>7}",
-        "L",
-        "p_mu",
-        "shape",
-        "warmup",
-        "angle",
-        "marginal",
-        "spread",
-        "mass",
-        "max M",
-        "CV(M)",
-        "large",
-        "mean T"
-    );
-    for r in &runs {
+    if !runs.is_empty() {
         println!(
-            "{:>4} {:>5} {:>6} {:>6}{} {:>7.1} {:>8.1} {:>7.1} {:>8.0} {:>7} {:>6.1} {:>6} {:>7.1}",
-            r.size,
-            r.p_mu,
-            r.shape,
-            r.warmup_grains,
-            if r.stationary { " " } else { "!" },
-            r.angle,
-            r.marginal,
-            r.spread,
-            r.mean_mass,
-            r.max_outflow,
-            r.outflow_cv,
-            r.large_events,
-            r.mean_lifetime
+            "half-piles (G1–G3): warm-up {} + {} grains per run",
+            c.warmup.map_or(
+                "to stationarity (`--warmup auto`)".to_string(),
+                |w| format!("to stationarity, at most {w}")
+            ),
+            c.grains,
         );
+        println!(
+            "{:>4} {:>5} {:>6} {:>7} {:>7} {:>8} {:>7} {:>8} {:>7} {:>6} {:>6} {:>7}",
+            "L",
+            "p_mu",
+            "shape",
+            "warmup",
+            "angle",
+            "marginal",
+            "spread",
+            "mass",
+            "max M",
+            "CV(M)",
+            "large",
+            "mean T"
+        );
+        for r in runs {
+            println!(
+                "{:>4} {:>5} {:>6} {:>6}{} {:>7.1} {:>8.1} {:>7.1} {:>8.0} {:>7} {:>6.1} {:>6} {:>7.1}",
+                r.size,
+                r.p_mu,
+                r.shape,
+                r.warmup_grains,
+                if r.stationary { " " } else { "!" },
+                r.angle,
+                r.marginal,
+                r.spread,
+                r.mean_mass,
+                r.max_outflow,
+                r.outflow_cv,
+                r.large_events,
+                r.mean_lifetime
+            );
+        }
     }
-    for g in &gates {
+    if let Some(s) = &c.silo {
+        println!(
+            "silo (G4): W = {}, {} grains, {} run(s) per p_mu",
+            s.width, s.grains, s.runs
+        );
+        println!(
+            "{:>5} {:>7} {:>8} {:>6} {:>9}",
+            "p_mu", "repose", "marginal", "gap", "repose sd"
+        );
+        for r in &report.silo {
+            println!(
+                "{:>5} {:>7.1} {:>8.1} {:>6.1} {:>9}",
+                r.p_mu,
+                r.repose,
+                r.marginal,
+                r.gap,
+                if r.repose_sd.is_nan() {
+                    "–".to_string()
+                } else {
+                    format!("{:.1}", r.repose_sd)
+                }
+            );
+        }
+    }
+    for g in gates {
         println!(
             "{} {}: {}",
             if g.pass { "PASS" } else { "FAIL" },

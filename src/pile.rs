@@ -348,6 +348,23 @@ pub fn slope_angle(profile: &[f64], first_col: usize, min_height: f64) -> Option
     Some((-sxy / sxx).atan().to_degrees())
 }
 
+/// [`slope_angle`] of the flank that falls away from the summit: the profile from its highest
+/// column (the first, if several are as high) on. A silo poured next to a wall can make a heap
+/// whose summit stands a few columns from the wall, with a short slope rising toward it (the
+/// impact digs a crater at the pour point); a line through the whole profile mixes the two
+/// flanks and reads the angle low.
+pub fn flank_angle(profile: &[f64], first_col: usize, min_height: f64) -> Option<f64> {
+    let top = profile
+        .iter()
+        .enumerate()
+        .fold(None::<(usize, f64)>, |m, (k, &h)| match m {
+            Some((_, mh)) if mh >= h => m,
+            _ => Some((k, h)),
+        })?
+        .0;
+    slope_angle(&profile[top..], first_col + top, min_height)
+}
+
 /// A checkpoint of a pile run: enough to continue exactly (random streams are derived from
 /// seed and update counter, so the state and counters are all there is).
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]

@@ -212,10 +212,11 @@ pub fn verdicts(dir: &Path) -> Result<Vec<Verdict>, GmlgError> {
         .filter_map(|(p, (a, m))| Some((p.parse().ok()?, mean(a), mean(m) - mean(a))))
         .collect();
     let (v1m, v1v) = if pts.len() >= 2 {
-        let rising = pts.windows(2).all(|w| w[1].1 >= w[0].1 - 1.0)
-            && pts.last().map(|x| x.1) > pts.first().map(|x| x.1);
-        let above = pts.iter().all(|x| x.1 >= 30.0);
-        let widening = pts.last().map(|x| x.2) > pts.first().map(|x| x.2);
+        let crate::gates::V1Judgement {
+            above,
+            rising,
+            widening,
+        } = crate::gates::V1Judgement::of(&pts);
         let s = pts
             .iter()
             .map(|(p, a, g)| format!("p_mu {p}: {a:.1}° (+{g:.1}°)"))

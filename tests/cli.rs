@@ -175,3 +175,54 @@ fn reproduce_quick_writes_a_complete_report() {
     assert_eq!(c, 0, "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn gates_silo_only_runs_g4_alone() {
+    let (c, out, err) = gmlg(&[
+        "gates",
+        "--silo-only",
+        "--silo-runs",
+        "1",
+        "--silo-width",
+        "16",
+        "--silo-grains",
+        "500",
+        "--threads",
+        "2",
+        "--json",
+    ]);
+    assert_eq!(c, 0, "{err}");
+    let j: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(j["runs"].as_array().unwrap().len(), 0, "no half-piles");
+    let silo = j["silo"].as_array().unwrap();
+    assert_eq!(silo.len(), 5, "p_mu 0.1 … 0.9: {silo:?}");
+    assert!(silo.iter().all(|s| s["runs"] == 1));
+    let gates = j["gates"].as_array().unwrap();
+    assert_eq!(gates.len(), 1, "{gates:?}");
+    assert!(gates[0]["name"].as_str().unwrap().starts_with("G4"));
+    assert!(gates[0]["detail"].as_str().unwrap().contains("W=16"));
+    // The table form names the silo and prints no half-pile table.
+    let (c, out, err) = gmlg(&[
+        "gates",
+        "--silo-only",
+        "--silo-runs",
+        "1",
+        "--silo-width",
+        "16",
+        "--silo-grains",
+        "500",
+    ]);
+    assert_eq!(c, 0, "{err}");
+    assert!(out.contains("silo (G4): W = 16"), "{out}");
+    assert!(!out.contains("half-piles"), "{out}");
+    assert!(out.contains("G4 silo (V1)"), "{out}");
+    // Conflicting or empty requests are refused with exit code 2.
+    let (c, _, err) = gmlg(&["gates", "--silo-only", "--quick"]);
+    assert_eq!(c, 2, "{err}");
+    let (c, _, err) = gmlg(&["gates", "--silo-only", "--silo-runs", "0"]);
+    assert_eq!(c, 2, "{err}");
+    assert!(err.contains("runs nothing"), "{err}");
+    let (c, _, err) = gmlg(&["gates", "--quick", "--silo-width", "4"]);
+    assert_eq!(c, 2, "{err}");
+    assert!(err.contains("at least 8 columns"), "{err}");
+}

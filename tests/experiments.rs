@@ -160,6 +160,34 @@ fn a_pile_grows_to_a_surface_slope_of_at_least_30_degrees() {
 }
 
 #[test]
+fn the_flank_angle_reads_the_slope_below_the_summit() {
+    use gmlg::pile::{flank_angle, slope_angle};
+    // A 30° flank (half a row per column, heights in rows; columns √3/2 apart) from column 4
+    // on, behind a crater that rises toward the summit at column 4.
+    let mut prof: Vec<f64> = (0..20).map(|k| 20.0 - 0.5 * k as f64).collect();
+    prof[..4].copy_from_slice(&[14.0, 16.0, 17.0, 17.5]);
+    let whole = slope_angle(&prof, 3, 1.0).unwrap();
+    let flank = flank_angle(&prof, 3, 1.0).unwrap();
+    assert!((flank - 30.0).abs() < 1e-9, "flank {flank}");
+    assert!(
+        whole < flank - 1.0,
+        "the whole-profile line reads low: {whole}"
+    );
+    // A summit at the wall: both read the same.
+    let plain: Vec<f64> = (0..20).map(|k| 20.0 - 0.5 * k as f64).collect();
+    assert_eq!(flank_angle(&plain, 3, 1.0), slope_angle(&plain, 3, 1.0));
+    // A plateau: the first of the highest columns starts the flank.
+    let mut flat = plain.clone();
+    flat[1] = 20.0;
+    assert_eq!(flank_angle(&flat, 3, 1.0), slope_angle(&flat, 3, 1.0));
+    // A summit too near the far end leaves too few columns for a line.
+    let mut late = plain.clone();
+    late[18] = 30.0;
+    assert_eq!(flank_angle(&late, 3, 1.0), None);
+    assert_eq!(flank_angle(&[], 3, 1.0), None);
+}
+
+#[test]
 fn the_cap_is_flagged_not_dropped() {
     let r = rules(0.5);
     let mut cfg = PileConfig::new(8, 1);

@@ -1,6 +1,6 @@
 //! The calibration gates on small piles: they run, and they tell a towering rule set apart.
 
-use gmlg::gates::{GateConfig, run_gates};
+use gmlg::gates::{GateConfig, SiloGate, V1Judgement, run_gates};
 
 fn small() -> GateConfig {
     GateConfig {
@@ -11,14 +11,17 @@ fn small() -> GateConfig {
         warmup: Some(400),
         grains: 150,
         seed: 2,
+        silo: None,
     }
 }
 
 #[test]
 fn gates_run_on_the_builtin_rules() {
-    let (runs, gates) = run_gates(gmlg::builtin::tables(), &small(), &|| {}).unwrap();
+    let r = run_gates(gmlg::builtin::tables(), &small(), &|| {}).unwrap();
+    let (runs, gates) = (r.runs, r.gates);
     assert_eq!(runs.len(), 2);
-    assert_eq!(gates.len(), 3);
+    assert_eq!(gates.len(), 3, "no silo gate when it is not asked for");
+    assert!(r.silo.is_empty());
     for r in &runs {
         assert_eq!(r.shape, "pile", "{r:?}");
         assert!(r.angle.is_finite() && r.angle > 0.0, "{r:?}");
@@ -48,8 +51,73 @@ fn the_any_one_support_of_the_first_draft_builds_towers() {
         warmup: Some(3000),
         ..small()
     };
-    let (runs, gates) = run_gates(&c.tables, &cfg, &|| {}).unwrap();
+    let r = run_gates(&c.tables, &cfg, &|| {}).unwrap();
+    let (runs, gates) = (r.runs, r.gates);
     assert_eq!(runs[0].shape, "tower", "{:?}", runs[0]);
     assert!(!gates[0].pass && gates[0].detail.contains("tower"));
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn the_silo_gate_judges_v1_on_silo_runs() {
+    // G4 runs the silo of V1 beside the piles: one entry per p_mu, with a mean over the runs,
+    // and its verdict is V1's. The built-in rules rise with p_mu on the silo (26° → 50° in
+    // round 9) but stay below 30° at p_mu 0.1, so G4 fails on "≥ 30°".
+    let progress = std::sync::atomic::AtomicUsize::new(0);
+    let cfg = GateConfig {
+        sizes: vec![],
+        silo: Some(SiloGate {
+            width: 24,
+            grains: 900,
+            p_mu: vec![0.1, 0.9],
+            runs: 2,
+        }),
+        ..small()
+    };
+    assert_eq!(cfg.jobs(), 4);
+    let r = run_gates(gmlg::builtin::tables(), &cfg, &|| {
+        progress.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    })
+    .unwrap();
+    assert_eq!(progress.into_inner(), 4);
+    assert!(r.runs.is_empty());
+    assert_eq!(r.silo.len(), 2);
+    for s in &r.silo {
+        assert_eq!(s.runs, 2, "{s:?}");
+        assert!(s.repose.is_finite() && s.repose > 5.0, "{s:?}");
+        assert!((s.gap - (s.marginal - s.repose)).abs() < 1e-9);
+    }
+    assert!(
+        r.silo[1].repose > r.silo[0].repose + 10.0,
+        "the angle rises with p_mu: {:?}",
+        r.silo
+    );
+    let g4 = r.gates.last().unwrap();
+    assert!(g4.name.starts_with("G4"), "{g4:?}");
+    let j = V1Judgement::of(
+        &r.silo
+            .iter()
+            .map(|s| (s.p_mu, s.repose, s.gap))
+            .collect::<Vec<_>>(),
+    );
+    assert_eq!(g4.pass, j.all(), "{g4:?}");
+    assert!(j.rising && !j.above, "{j:?} {:?}", r.silo);
+    assert!(g4.detail.contains("rising: true"), "{g4:?}");
+}
+
+#[test]
+fn v1_judgement_reads_each_criterion() {
+    let ok = [(0.1, 31.0, 1.0), (0.5, 40.0, 2.0), (0.9, 50.0, 3.0)];
+    assert!(V1Judgement::of(&ok).all());
+    let low = [(0.1, 29.0, 1.0), (0.5, 40.0, 2.0), (0.9, 50.0, 3.0)];
+    let j = V1Judgement::of(&low);
+    assert!(!j.above && j.rising && j.widening);
+    // A dip of up to 1° is noise; more is not rising.
+    let dip = [(0.1, 31.0, 1.0), (0.5, 30.5, 2.0), (0.9, 50.0, 3.0)];
+    assert!(V1Judgement::of(&dip).rising);
+    let fall = [(0.1, 35.0, 1.0), (0.5, 33.0, 2.0), (0.9, 50.0, 3.0)];
+    assert!(!V1Judgement::of(&fall).rising);
+    let narrow = [(0.1, 31.0, 2.0), (0.5, 40.0, 3.0), (0.9, 50.0, 1.0)];
+    let j = V1Judgement::of(&narrow);
+    assert!(j.above && j.rising && !j.widening);
 }
