@@ -397,6 +397,33 @@ struct Panel {
     series: Vec<Series>,
 }
 
+/// The corner of the plot for the legend box: the one whose box (the outer 45 % of the width,
+/// 30 % of the height) covers the fewest data points, upper right when several tie. A
+/// rising curve (Fig. 4's angle vs p_mu) would otherwise hide its last point under it.
+fn legend_corner(
+    pts: impl Iterator<Item = (f64, f64)>,
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+) -> SeriesLabelPosition {
+    let corners = [
+        (SeriesLabelPosition::UpperRight, true, true),
+        (SeriesLabelPosition::UpperLeft, false, true),
+        (SeriesLabelPosition::LowerRight, true, false),
+        (SeriesLabelPosition::LowerLeft, false, false),
+    ];
+    let mut count = [0usize; 4];
+    for (x, y) in pts {
+        let (fx, fy) = ((x - x0) / (x1 - x0), (y - y0) / (y1 - y0));
+        for (k, &(_, right, upper)) in corners.iter().enumerate() {
+            let inx = if right { fx >= 0.55 } else { fx <= 0.45 };
+            let iny = if upper { fy >= 0.7 } else { fy <= 0.3 };
+            count[k] += usize::from(inx && iny);
+        }
+    }
+    let best = (0..4).min_by_key(|&k| (count[k], k)).unwrap_or(0);
+    corners[best].0.clone()
+}
+
 fn tick(v: f64, log: bool) -> String {
     if !log {
         return if v.abs() >= 1e4 || (v != 0.0 && v.abs() < 1e-2) {
@@ -481,6 +508,15 @@ fn draw_panel(area: &DrawingArea<BitMapBackend, Shift>, p: &Panel) -> Result<(),
         (a - d, b + d)
     };
     let ((x0, x1), (y0, y1)) = (pad(x0, x1), pad(y0, y1));
+    let legend_at = legend_corner(
+        tr.iter().flatten().copied().chain(
+            bars.iter()
+                .flatten()
+                .flat_map(|&(x, a, b)| [(x, a), (x, b)]),
+        ),
+        (x0, x1),
+        (y0, y1),
+    );
     let e = |e: DrawingAreaErrorKind<_>| e.to_string();
     let mut ch = ChartBuilder::on(area)
         .caption(&p.title, ("sans-serif", 20))
@@ -547,7 +583,7 @@ fn draw_panel(area: &DrawingArea<BitMapBackend, Shift>, p: &Panel) -> Result<(),
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
             .label_font(("sans-serif", 14))
-            .position(SeriesLabelPosition::UpperRight)
+            .position(legend_at)
             .draw()
             .map_err(e)?;
     }

@@ -246,7 +246,7 @@ struct BenchArgs {
     after_help = "G1: a stationary half-pile for every p_mu (no tower reaching the drop zone, no flat layer with a mean \
 angle below 15°). G2: mean surface angle ≥ 30° at every p_mu, rising with p_mu (within 1°), and the marginal-stability \
 spread (mean pre-avalanche slope minus mean slope) larger at the highest p_mu than at the lowest. G3 (L ≥ 40): largest \
-droplet ≥ 5% of the mean pile mass, CV of the outflow per grain ≥ 2, at least 3 such large droplets with intervals of CV < 1."
+droplet ≥ 5% of the mean pile mass, CV of the outflow per grain ≥ 2, at least 3 such large droplets with intervals of CV < 1 (judge it with `--grains 10000`: the L = 48 events come every ~2 000 grains). G4 (V1, as `gmlg reproduce` judges it): the closed silo filled next to its left wall, mean angle of repose ≥ 30° at every p_mu, rising (within 1°), and the gap to marginal stability larger at p_mu 0.9 than at 0.1. Angles are least-squares slopes of the surface's flank, from its highest column to the far side."
 )]
 struct GatesArgs {
     /// A small run (L = 24, p_mu 0.2/0.5/0.8, warm-up to stationarity then 1500 grains; one silo run per p_mu for G4): seconds; G3 is not judged.

@@ -274,10 +274,16 @@ pub fn verdicts(dir: &Path) -> Result<Vec<Verdict>, GmlgError> {
     };
     match (s24, s48) {
         (Some(a), Some(b)) => {
-            let red = if a.3 || b.3 {
-                " (the spectrum is largest at its lowest searched frequency: red, no dominant period)"
-            } else {
-                ""
+            let red = match (a.3, b.3) {
+                (false, false) => String::new(),
+                (r24, r48) => format!(
+                    " ({} largest at its lowest searched frequency: red, no dominant period)",
+                    match (r24, r48) {
+                        (true, true) => "both spectra are",
+                        (true, false) => "the L = 24 spectrum is",
+                        _ => "the L = 48 spectrum is",
+                    }
+                ),
             };
             // Quasi-periodic at the paper's scale: an interior peak at L = 48 with a period
             // within a factor 4 of 4000 grains, more than twice as prominent as at L = 24.

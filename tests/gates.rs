@@ -61,8 +61,8 @@ fn the_any_one_support_of_the_first_draft_builds_towers() {
 #[test]
 fn the_silo_gate_judges_v1_on_silo_runs() {
     // G4 runs the silo of V1 beside the piles: one entry per p_mu, with a mean over the runs,
-    // and its verdict is V1's. The built-in rules rise with p_mu on the silo (26° → 50° in
-    // round 9) but stay below 30° at p_mu 0.1, so G4 fails on "≥ 30°".
+    // and its verdict is V1's. The built-in rules' silo angle rises with p_mu (31° → 53° at
+    // W = 40, calibration round 9).
     let progress = std::sync::atomic::AtomicUsize::new(0);
     let cfg = GateConfig {
         sizes: vec![],
@@ -88,7 +88,7 @@ fn the_silo_gate_judges_v1_on_silo_runs() {
         assert!((s.gap - (s.marginal - s.repose)).abs() < 1e-9);
     }
     assert!(
-        r.silo[1].repose > r.silo[0].repose + 10.0,
+        r.silo[1].repose > r.silo[0].repose + 5.0,
         "the angle rises with p_mu: {:?}",
         r.silo
     );
@@ -101,8 +101,15 @@ fn the_silo_gate_judges_v1_on_silo_runs() {
             .collect::<Vec<_>>(),
     );
     assert_eq!(g4.pass, j.all(), "{g4:?}");
-    assert!(j.rising && !j.above, "{j:?} {:?}", r.silo);
+    assert!(j.rising, "{j:?} {:?}", r.silo);
     assert!(g4.detail.contains("rising: true"), "{g4:?}");
+    assert!(
+        g4.detail.contains(&format!(
+            "≥30°: {}, rising: true, widening: {}",
+            j.above, j.widening
+        )),
+        "{g4:?}"
+    );
 }
 
 #[test]

@@ -21,6 +21,11 @@ const DEVIATIONS: &[(&str, &str, &str)] = &[
         "R M bulk(X)",
         "the X↔Y image of the set_off deviation above",
     ),
+    (
+        "bond",
+        "M W",
+        "MODEL.md §5.2 stops a mover against solid geometry with p_mu and bounces it back with 1-p_mu; rules/bond.rules (case wall) always stops it (the momentum goes into the wall): at low p_mu the bouncing movers keep a silo's pile fluidized and its angle of repose fell to 26-27° at p_mu 0.1, below the paper's 30° floor (docs/CALIBRATION.md, round 9)",
+    ),
 ];
 
 type Dist = BTreeMap<u32, f64>;
@@ -423,6 +428,8 @@ fn bond_table_matches_model() {
                 input.push_str(" bulk(Y)");
             } else if xs == SIDE_R && ys == SIDE_M && bx {
                 input.push_str(" bulk(X)");
+            } else if xs == SIDE_M && ys == SIDE_W {
+                // The wall case, whatever the nodes' bulk flags.
             } else {
                 input.push_str(&format!(" {bx} {by}"));
             }
@@ -504,6 +511,27 @@ fn paper_figure_cases_are_in_the_tables() {
     // Fig. 1(c): both blocked, pass-through with p_k.
     let d = table_dist(set, &set.collision, idx("N S rNE rNW"), x).unwrap();
     assert!((d[&st(0b1001, 0b100010).encode(false)] - 0.4).abs() < 1e-12);
+}
+
+#[test]
+fn the_named_wall_deviation_is_what_the_rules_say() {
+    let set = gmlg::builtin::tables();
+    let mut seen = 0;
+    for i in 0..BOND_INPUTS {
+        let (xs, ys, _, _) = bond_from_index(i);
+        if (xs, ys) != (SIDE_M, SIDE_W) {
+            continue;
+        }
+        for x in POINTS {
+            let Some(d) = table_dist(set, &set.bond, i, x) else {
+                continue;
+            };
+            seen += 1;
+            assert_eq!(d.len(), 1, "{d:?}");
+            assert!((d[&bond_out(SIDE_R, SIDE_W, false, false)] - 1.0).abs() < 1e-12);
+        }
+    }
+    assert!(seen > 0, "no valid mover-against-wall input");
 }
 
 #[test]

@@ -64,19 +64,39 @@ fn fnv(path: &Path) -> String {
     )
 }
 
+/// `dir` with round 8's wall case back in `bond.rules` (a mover against solid geometry
+/// stops with p_mu, else bounces back), the rule the hashes below were made with; round 9
+/// made the wall always stop.
+fn with_round8_wall(dir: PathBuf) -> PathBuf {
+    let p = dir.join("bond.rules");
+    let s = std::fs::read_to_string(&p).unwrap();
+    let now = "  when M W\n  1 -> R W";
+    assert!(
+        s.contains(now),
+        "rules/bond.rules' wall case changed: update this test"
+    );
+    std::fs::write(
+        &p,
+        s.replace(now, "  when M W\n  p_mu   -> R W\n  1-p_mu -> A W"),
+    )
+    .unwrap();
+    dir
+}
+
 /// Without `memory`, runs are bit-identical to the engine before the lever: the hashes of
 /// `grains.csv` below were made with the main-branch binary of 2026-12-13 (commit 0219f13)
-/// for the built-in rules and for round 7's random-support V7hg, with active-region and
-/// full updates.
+/// for the built-in rules of then (round 8's, rebuilt here from `rules/` with its wall case)
+/// and for round 7's random-support V7hg, with active-region and full updates.
 #[test]
 fn without_memory_runs_are_unchanged() {
-    let v7hg = rule_dir(
+    let v7hg = with_round8_wall(rule_dir(
         "v7hg",
         &std::fs::read_to_string(
             Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/calib7/V7hg-support.rules"),
         )
         .unwrap(),
-    );
+    ));
+    let round8 = with_round8_wall(rule_dir("round8", &default_support()));
     let out = tmp("off-out");
     let base = [
         "pile",
@@ -95,7 +115,10 @@ fn without_memory_runs_are_unchanged() {
     ];
     let v = v7hg.to_str().unwrap();
     for (extra, want) in [
-        (vec![], "163672f4276c2916"),
+        (
+            vec!["--rules", round8.to_str().unwrap()],
+            "163672f4276c2916",
+        ),
         (vec!["--rules", v], "fc3f38feffdcca1c"),
         (vec!["--rules", v, "--full-updates"], "fc3f38feffdcca1c"),
     ] {
