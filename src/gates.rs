@@ -108,16 +108,21 @@ pub struct GateRun {
     pub seconds: f64,
 }
 
-fn run_one(set: &TableSet, size: usize, p_mu: f64, c: &GateConfig) -> Result<GateRun, GmlgError> {
-    let t = std::time::Instant::now();
-    let rules = Rules::new(
+/// The gate's tables at its p_k, p_g and this p_mu.
+fn rules_at(set: &TableSet, p_mu: f64, c: &GateConfig) -> Result<Rules, GmlgError> {
+    Rules::new(
         set.clone(),
         crate::Params {
             p_k: c.p_k,
             p_mu,
             p_g: c.p_g,
         },
-    )?;
+    )
+}
+
+fn run_one(set: &TableSet, size: usize, p_mu: f64, c: &GateConfig) -> Result<GateRun, GmlgError> {
+    let t = std::time::Instant::now();
+    let rules = rules_at(set, p_mu, c)?;
     let mut p = Pile::new(PileConfig {
         max_updates_per_grain: 20_000,
         ..PileConfig::new(size, c.seed)
@@ -263,14 +268,7 @@ fn run_silo_gate(
     s: &SiloGate,
     c: &GateConfig,
 ) -> Result<Option<(f64, f64)>, GmlgError> {
-    let rules = Rules::new(
-        set.clone(),
-        crate::Params {
-            p_k: c.p_k,
-            p_mu,
-            p_g: c.p_g,
-        },
-    )?;
+    let rules = rules_at(set, p_mu, c)?;
     let (_, samples) = run_silo(&SiloConfig::new(s.width, s.grains, seed), &rules, &|_| {})?;
     Ok(angles(&samples).map(|a| (a.angle_of_repose, a.angle_of_marginal_stability)))
 }

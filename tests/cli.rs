@@ -178,7 +178,7 @@ fn reproduce_quick_writes_a_complete_report() {
 
 #[test]
 fn gates_silo_only_runs_g4_alone() {
-    let (c, out, err) = gmlg(&[
+    let small = [
         "gates",
         "--silo-only",
         "--silo-runs",
@@ -187,10 +187,8 @@ fn gates_silo_only_runs_g4_alone() {
         "16",
         "--silo-grains",
         "500",
-        "--threads",
-        "2",
-        "--json",
-    ]);
+    ];
+    let (c, out, err) = gmlg(&[&small[..], &["--threads", "2", "--json"]].concat());
     assert_eq!(c, 0, "{err}");
     let j: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(j["runs"].as_array().unwrap().len(), 0, "no half-piles");
@@ -202,16 +200,7 @@ fn gates_silo_only_runs_g4_alone() {
     assert!(gates[0]["name"].as_str().unwrap().starts_with("G4"));
     assert!(gates[0]["detail"].as_str().unwrap().contains("W=16"));
     // The table form names the silo and prints no half-pile table.
-    let (c, out, err) = gmlg(&[
-        "gates",
-        "--silo-only",
-        "--silo-runs",
-        "1",
-        "--silo-width",
-        "16",
-        "--silo-grains",
-        "500",
-    ]);
+    let (c, out, err) = gmlg(&small);
     assert_eq!(c, 0, "{err}");
     assert!(out.contains("silo (G4): W = 16"), "{out}");
     assert!(!out.contains("half-piles"), "{out}");
