@@ -479,18 +479,24 @@ fn draw_panel(area: &DrawingArea<BitMapBackend, Shift>, p: &Panel) -> Result<(),
                 .collect()
         })
         .collect();
-    let all = tr.iter().flatten().copied().chain(
-        bars.iter()
-            .flatten()
-            .flat_map(|&(x, a, b)| [(x, a), (x, b)]),
-    );
+    // Every drawn point (markers, line vertices, bar ends): the ranges and the legend corner.
+    let all: Vec<(f64, f64)> = tr
+        .iter()
+        .flatten()
+        .copied()
+        .chain(
+            bars.iter()
+                .flatten()
+                .flat_map(|&(x, a, b)| [(x, a), (x, b)]),
+        )
+        .collect();
     let (mut x0, mut x1, mut y0, mut y1) = (
         f64::INFINITY,
         f64::NEG_INFINITY,
         f64::INFINITY,
         f64::NEG_INFINITY,
     );
-    for (x, y) in all {
+    for &(x, y) in &all {
         x0 = x0.min(x);
         x1 = x1.max(x);
         y0 = y0.min(y);
@@ -508,15 +514,7 @@ fn draw_panel(area: &DrawingArea<BitMapBackend, Shift>, p: &Panel) -> Result<(),
         (a - d, b + d)
     };
     let ((x0, x1), (y0, y1)) = (pad(x0, x1), pad(y0, y1));
-    let legend_at = legend_corner(
-        tr.iter().flatten().copied().chain(
-            bars.iter()
-                .flatten()
-                .flat_map(|&(x, a, b)| [(x, a), (x, b)]),
-        ),
-        (x0, x1),
-        (y0, y1),
-    );
+    let legend_at = legend_corner(all.iter().copied(), (x0, x1), (y0, y1));
     let e = |e: DrawingAreaErrorKind<_>| e.to_string();
     let mut ch = ChartBuilder::on(area)
         .caption(&p.title, ("sans-serif", 20))

@@ -259,6 +259,14 @@ impl V1Judgement {
     pub fn all(&self) -> bool {
         self.above && self.rising && self.widening
     }
+
+    /// The points as `gmlg reproduce` and G4 print them: "p_mu 0.1: 30.5° (+1.6°), …".
+    pub fn points_text(pts: &[(f64, f64, f64)]) -> String {
+        pts.iter()
+            .map(|(p, a, g)| format!("p_mu {p}: {a:.1}° (+{g:.1}°)"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
 }
 
 fn run_silo_gate(
@@ -351,7 +359,8 @@ pub fn run_gates(
                 .filter(|r| r.0 == m)
                 .filter_map(|r| r.1)
                 .collect();
-            let n = got.len().max(1) as f64;
+            // Means over no runs are NaN (0/0): such a p_mu is reported as missing.
+            let n = got.len() as f64;
             let repose = got.iter().map(|a| a.0).sum::<f64>() / n;
             let marginal = got.iter().map(|a| a.1).sum::<f64>() / n;
             let sd = if got.len() < 2 {
@@ -363,8 +372,8 @@ pub fn run_gates(
             silo.push(SiloGateRun {
                 p_mu: m,
                 runs: got.len() as u32,
-                repose: if got.is_empty() { f64::NAN } else { repose },
-                marginal: if got.is_empty() { f64::NAN } else { marginal },
+                repose,
+                marginal,
                 gap: marginal - repose,
                 repose_sd: sd,
                 seconds: silo_raw.iter().filter(|r| r.0 == m).map(|r| r.2).sum(),
@@ -488,10 +497,7 @@ pub fn run_gates(
                 s.width,
                 s.runs,
                 s.grains,
-                pts.iter()
-                    .map(|(p, a, g)| format!("p_mu {p}: {a:.1}° (+{g:.1}°)"))
-                    .collect::<Vec<_>>()
-                    .join(", "),
+                V1Judgement::points_text(&pts),
                 j.above,
                 j.rising,
                 j.widening,

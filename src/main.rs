@@ -760,8 +760,10 @@ fn gates(a: GatesArgs) -> Result<()> {
     if c.silo.as_ref().is_some_and(|s| s.runs == 0) {
         c.silo = None;
     }
-    if c.silo.as_ref().is_some_and(|s| s.width < 8) {
-        usage("--silo-width: the silo needs at least 8 columns");
+    if let Some(s) = &c.silo
+        && let Err(e) = gmlg::silo::SiloConfig::new(s.width, s.grains, c.seed).validate()
+    {
+        usage(format!("G4's silo (--silo-width {}): {e}", s.width));
     }
     let pa = ParamArgs {
         p_k: a.p_k,

@@ -217,11 +217,7 @@ pub fn verdicts(dir: &Path) -> Result<Vec<Verdict>, GmlgError> {
             rising,
             widening,
         } = crate::gates::V1Judgement::of(&pts);
-        let s = pts
-            .iter()
-            .map(|(p, a, g)| format!("p_mu {p}: {a:.1}° (+{g:.1}°)"))
-            .collect::<Vec<_>>()
-            .join(", ");
+        let s = crate::gates::V1Judgement::points_text(&pts);
         (
             s,
             match (rising, above, widening) {
@@ -275,16 +271,14 @@ pub fn verdicts(dir: &Path) -> Result<Vec<Verdict>, GmlgError> {
     match (s24, s48) {
         (Some(a), Some(b)) => {
             let red = match (a.3, b.3) {
-                (false, false) => String::new(),
-                (r24, r48) => format!(
-                    " ({} largest at its lowest searched frequency: red, no dominant period)",
-                    match (r24, r48) {
-                        (true, true) => "both spectra are",
-                        (true, false) => "the L = 24 spectrum is",
-                        _ => "the L = 48 spectrum is",
-                    }
-                ),
-            };
+                (false, false) => None,
+                (true, true) => Some("both spectra are"),
+                (true, false) => Some("the L = 24 spectrum is"),
+                (false, true) => Some("the L = 48 spectrum is"),
+            }
+            .map_or(String::new(), |w| {
+                format!(" ({w} largest at its lowest searched frequency: red, no dominant period)")
+            });
             // Quasi-periodic at the paper's scale: an interior peak at L = 48 with a period
             // within a factor 4 of 4000 grains, more than twice as prominent as at L = 24.
             let v2 = if b.1 > 2.0 * a.1 && (1.0 / b.0 / 4000.0).ln().abs() < 4f64.ln() && !b.3 {
