@@ -125,6 +125,9 @@ pub struct DriverState {
     pub warmup_trend: Option<TrendTest>,
     pub measured: u64,
     pub capped_measured: u64,
+    /// Warm-up grains whose avalanche hit the cap (they are not in `grains.csv`).
+    #[serde(default)]
+    pub capped_warmup: u64,
     pub outflow_measured: u64,
     pub updates_measured: u64,
 }
@@ -207,6 +210,10 @@ pub struct RunSummary {
     pub warmup_grains: u64,
     pub grains_measured: u64,
     pub grains_capped: u64,
+    /// Warm-up grains whose avalanche hit the cap: activity that never ceased while the pile
+    /// was filling (not in `grains.csv`).
+    #[serde(default)]
+    pub warmup_capped: u64,
     pub outflow_measured: u64,
     pub mass_final: u64,
     pub updates_total: u64,
@@ -367,6 +374,7 @@ pub fn run_pile_observed(
         grains_this_session += 1;
         if st.warming {
             st.warmup_grains += 1;
+            st.capped_warmup += rec.capped as u64;
             if opts.warmup == Warmup::Auto && st.auto_grain(opts.cfg.size, rec.mass, rec.outflow)? {
                 st.warming = false;
             }
@@ -423,6 +431,7 @@ pub fn run_pile_observed(
         warmup_grains: st.warmup_grains,
         grains_measured: st.measured,
         grains_capped: st.capped_measured,
+        warmup_capped: st.capped_warmup,
         outflow_measured: st.outflow_measured,
         mass_final: crate::pile::activity(&pile.world).0,
         updates_total: pile.world.update,

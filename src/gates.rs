@@ -105,8 +105,14 @@ pub struct GateRun {
     /// The last trend test of the warm-up.
     pub warmup_trend: Option<crate::driver::TrendTest>,
     pub mean_lifetime: f64,
+    /// Grains (warm-up and measured) whose avalanche hit the cap of [`GATE_MAX_UPDATES`]
+    /// updates: activity that never ceased.
+    pub capped: u64,
     pub seconds: f64,
 }
+
+/// Cap on updates per grain in the gates' half-piles.
+pub const GATE_MAX_UPDATES: u64 = 20_000;
 
 /// The gate's tables at its p_k, p_g and this p_mu.
 fn rules_at(set: &TableSet, p_mu: f64, c: &GateConfig) -> Result<Rules, GmlgError> {
@@ -124,7 +130,7 @@ fn run_one(set: &TableSet, size: usize, p_mu: f64, c: &GateConfig) -> Result<Gat
     let t = std::time::Instant::now();
     let rules = rules_at(set, p_mu, c)?;
     let mut p = Pile::new(PileConfig {
-        max_updates_per_grain: 20_000,
+        max_updates_per_grain: GATE_MAX_UPDATES,
         ..PileConfig::new(size, c.seed)
     })?;
     let mut samples = Vec::new();
@@ -219,6 +225,7 @@ fn run_one(set: &TableSet, size: usize, p_mu: f64, c: &GateConfig) -> Result<Gat
         stationary,
         warmup_trend: st.warmup_trend,
         mean_lifetime: life as f64 / n,
+        capped: p.capped,
         seconds: t.elapsed().as_secs_f64(),
     })
 }
@@ -383,21 +390,28 @@ pub fn run_gates(
     let mut gates = Vec::new();
     let bad: Vec<String> = runs
         .iter()
-        .filter(|r| r.shape != "pile" || !r.stationary)
+        .filter(|r| r.shape != "pile" || !r.stationary || r.capped > 0)
         .map(|r| {
-            let what = if r.shape == "pile" {
-                "not stationary within the warm-up"
-            } else {
-                r.shape.as_str()
-            };
-            format!("L={} p_mu={}: {what}", r.size, r.p_mu)
+            let mut what = Vec::new();
+            if r.shape != "pile" {
+                what.push(r.shape.clone());
+            } else if !r.stationary {
+                what.push("not stationary within the warm-up".to_string());
+            }
+            if r.capped > 0 {
+                what.push(format!(
+                    "{} grain(s) never came to rest (avalanches cut at the cap of {GATE_MAX_UPDATES} updates)",
+                    r.capped
+                ));
+            }
+            format!("L={} p_mu={}: {}", r.size, r.p_mu, what.join(", "))
         })
         .collect();
     gates.push(Gate {
         name: "G1 stationary pile for every p_mu".into(),
         pass: bad.is_empty(),
         detail: if bad.is_empty() {
-            "no tower, no flat layer".into()
+            "no tower, no flat layer, every avalanche came to rest".into()
         } else {
             bad.join("; ")
         },

@@ -244,7 +244,8 @@ struct BenchArgs {
 #[derive(Args)]
 #[command(
     after_help = "G1: a stationary half-pile for every p_mu (no tower reaching the drop zone, no flat layer with a mean \
-angle below 15°). G2: mean surface angle ≥ 30° at every p_mu, rising with p_mu (within 1°), and the marginal-stability \
+angle below 15°, and no grain whose avalanche runs into the cap of 20 000 updates: the `capped` column counts them, warm-up \
+included). G2: mean surface angle ≥ 30° at every p_mu, rising with p_mu (within 1°), and the marginal-stability \
 spread (mean pre-avalanche slope minus mean slope) larger at the highest p_mu than at the lowest. G3 (L ≥ 40): largest \
 droplet ≥ 5% of the mean pile mass, CV of the outflow per grain ≥ 2, at least 3 such large droplets with intervals of CV < 1 (judge it with `--grains 10000`: the L = 48 events come every ~2 000 grains). G4 (V1, as `gmlg reproduce` judges it): the closed silo filled next to its left wall, mean angle of repose ≥ 30° at every p_mu, rising (within 1°), and the gap to marginal stability larger at p_mu 0.9 than at 0.1. Angles are least-squares slopes of the surface's flank, from its highest column to the far side."
 )]
@@ -649,13 +650,21 @@ fn pile(a: PileArgs) -> Result<()> {
         );
         std::process::exit(130);
     }
+    let capped = summary.grains_capped + summary.warmup_capped;
+    if capped > 0 {
+        eprintln!(
+            "warning: {capped} grain(s) ({} of the warm-up, {} measured) hit the cap of {} updates: their avalanches never came to rest (a self-sustaining fluidized region; docs/CALIBRATION.md, round 10)",
+            summary.warmup_capped, summary.grains_capped, summary.max_updates_per_grain
+        );
+    }
     if !a.quiet {
         println!(
-            "L={} {} grains measured after {} warm-up grains: {} capped, outflow {}, final mass {}; {:.1} s, {:.1} grains/s, {:.0} updates/s -> {}",
+            "L={} {} grains measured after {} warm-up grains: {} capped ({} in the warm-up), outflow {}, final mass {}; {:.1} s, {:.1} grains/s, {:.0} updates/s -> {}",
             summary.size,
             summary.grains_measured,
             summary.warmup_grains,
             summary.grains_capped,
+            summary.warmup_capped,
             summary.outflow_measured,
             summary.mass_final,
             summary.wall_seconds,
@@ -814,7 +823,7 @@ fn gates(a: GatesArgs) -> Result<()> {
             c.grains,
         );
         println!(
-            "{:>4} {:>5} {:>6} {:>7} {:>7} {:>8} {:>7} {:>8} {:>7} {:>6} {:>6} {:>7}",
+            "{:>4} {:>5} {:>6} {:>7} {:>7} {:>8} {:>7} {:>8} {:>7} {:>6} {:>6} {:>7} {:>6}",
             "L",
             "p_mu",
             "shape",
@@ -826,11 +835,12 @@ fn gates(a: GatesArgs) -> Result<()> {
             "max M",
             "CV(M)",
             "large",
-            "mean T"
+            "mean T",
+            "capped"
         );
         for r in runs {
             println!(
-                "{:>4} {:>5} {:>6} {:>6}{} {:>7.1} {:>8.1} {:>7.1} {:>8.0} {:>7} {:>6.1} {:>6} {:>7.1}",
+                "{:>4} {:>5} {:>6} {:>6}{} {:>7.1} {:>8.1} {:>7.1} {:>8.0} {:>7} {:>6.1} {:>6} {:>7.1} {:>6}",
                 r.size,
                 r.p_mu,
                 r.shape,
@@ -843,7 +853,8 @@ fn gates(a: GatesArgs) -> Result<()> {
                 r.max_outflow,
                 r.outflow_cv,
                 r.large_events,
-                r.mean_lifetime
+                r.mean_lifetime,
+                r.capped
             );
         }
     }

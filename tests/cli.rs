@@ -139,6 +139,39 @@ fn pile_writes_its_outputs_and_refuses_an_existing_dir() {
     for f in ["grains.csv", "run.json", "pile.png"] {
         assert!(dir.join(f).exists(), "{f}");
     }
+    let run: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap();
+    assert_eq!(run["warmup_capped"], 0, "{run}");
+    assert!(!err.contains("hit the cap"), "{err}");
+    // A cap of 2 updates cuts every grain's avalanche, in the warm-up too: counted apart in
+    // run.json, and a warning says so.
+    let (c, _, err) = gmlg(&[
+        "pile",
+        "--size",
+        "8",
+        "--grains",
+        "2",
+        "--warmup",
+        "3",
+        "--max-updates-per-grain",
+        "2",
+        "--out",
+        d,
+        "--force",
+        "--quiet",
+    ]);
+    assert_eq!(c, 0, "{err}");
+    let run: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap();
+    assert_eq!(
+        (run["warmup_capped"].as_u64(), run["grains_capped"].as_u64()),
+        (Some(3), Some(2)),
+        "{run}"
+    );
+    assert!(
+        err.contains("warning: 5 grain(s) (3 of the warm-up, 2 measured) hit the cap of 2 updates"),
+        "{err}"
+    );
     let (c, _, err) = gmlg(&[
         "pile", "--size", "8", "--grains", "30", "--out", d, "--quiet",
     ]);

@@ -26,6 +26,7 @@ fn gates_run_on_the_builtin_rules() {
         assert_eq!(r.shape, "pile", "{r:?}");
         assert!(r.angle.is_finite() && r.angle > 0.0, "{r:?}");
         assert!(r.grains == 150);
+        assert_eq!(r.capped, 0, "every avalanche comes to rest: {r:?}");
     }
     // G3 needs L ≥ 40 and says so.
     assert!(!gates[2].pass && gates[2].detail.contains("not run"));
@@ -127,4 +128,42 @@ fn v1_judgement_reads_each_criterion() {
     let narrow = [(0.1, 31.0, 2.0), (0.5, 40.0, 3.0), (0.9, 50.0, 1.0)];
     let j = V1Judgement::of(&narrow);
     assert!(j.above && j.rising && !j.widening);
+}
+
+#[test]
+fn g1_fails_when_an_avalanche_never_comes_to_rest() {
+    // A floor that sends every mover back and no friction (p_mu = 0): the first grain bounces
+    // for ever, so every grain runs into the cap. G1 must count them and fail.
+    let dir = std::env::temp_dir().join(format!("gmlg-gates-bounce-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for f in gmlg::ruleset::RULE_FILES {
+        std::fs::copy(format!("rules/{f}"), dir.join(f)).unwrap();
+    }
+    let bond = std::fs::read_to_string("rules/bond.rules").unwrap();
+    assert_eq!(bond.matches("  1 -> R W").count(), 1);
+    std::fs::write(
+        dir.join("bond.rules"),
+        bond.replace("  1 -> R W", "  1 -> A W"),
+    )
+    .unwrap();
+    let c = gmlg::ruleset::compile_dir(&dir).unwrap_or_else(|e| panic!("{e:?}"));
+    let cfg = GateConfig {
+        p_mu: vec![0.0],
+        warmup: Some(2),
+        grains: 2,
+        ..small()
+    };
+    let r = run_gates(&c.tables, &cfg, &|| {}).unwrap();
+    let capped = r.runs[0].capped;
+    assert!(capped >= 1, "{:?}", r.runs[0]);
+    assert!(r.runs[0].mean_lifetime > 5000.0, "{:?}", r.runs[0]);
+    assert!(!r.gates[0].pass, "{:?}", r.gates[0]);
+    assert!(
+        r.gates[0]
+            .detail
+            .contains(&format!("{capped} grain(s) never came to rest")),
+        "{}",
+        r.gates[0].detail
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
 }

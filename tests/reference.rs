@@ -441,8 +441,9 @@ fn bond_table_matches_model() {
 }
 
 /// The support criteria as `rules/support.rules` states them (a calibrated choice, see
-/// docs/CALIBRATION.md): pocket (both lower diagonals firm) → bulk; undisturbed, resting on a
-/// strong node below and exactly one firm diagonal → perched; else loose.
+/// docs/CALIBRATION.md): pocket (both lower diagonals firm) → bulk; undisturbed, both lower
+/// diagonals in contact (firm or fluidized bulk) → bulk (round 10); undisturbed, resting on a
+/// strong node below, one firm diagonal and no bulk on the other → perched; else loose.
 #[test]
 fn support_table_matches_model() {
     let set = gmlg::builtin::tables();
@@ -455,9 +456,13 @@ fn support_table_matches_model() {
         let name = |c: u8| CLASS_NAMES[c as usize];
         let firm = |c: u8| matches!(name(c), "solid" | "bulk" | "perched");
         let strong = |c: u8| matches!(name(c), "solid" | "bulk");
-        let want = if firm(se) && firm(sw) {
+        let contact = |c: u8| firm(c) || matches!(name(c), "fbulk" | "fperched");
+        let want = if firm(se) && firm(sw) || !fluid && contact(se) && contact(sw) {
             1
-        } else if !fluid && strong(s) && (firm(se) != firm(sw)) {
+        } else if !fluid
+            && strong(s)
+            && (firm(se) && name(sw) == "none" || firm(sw) && name(se) == "none")
+        {
             2
         } else {
             0

@@ -38,11 +38,20 @@ fn default_support() -> String {
         .unwrap()
 }
 
+/// The support rules of rounds 2–9 (before round 10's fluidized pocket), kept in
+/// `docs/calib9/round9-support.rules`: the rules the pinned hashes below were made with.
+fn round9_support() -> String {
+    std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/calib9/round9-support.rules"),
+    )
+    .unwrap()
+}
+
 /// The default support rules with the perch holding with `hold` (else loose), plus `extra`
 /// lines before the first case (e.g. `memory`).
 fn perch_support(hold: &str, extra: &str) -> String {
     let s = default_support();
-    let old = "  when undisturbed S=strong SE=firm SW=none,fbulk,fperched\n  1 -> perched";
+    let old = "  when undisturbed S=strong SE=firm SW=none\n  1 -> perched";
     assert!(
         s.contains(old),
         "rules/support.rules changed: update this test"
@@ -50,7 +59,7 @@ fn perch_support(hold: &str, extra: &str) -> String {
     let s = s.replace(
         old,
         &format!(
-            "  when undisturbed S=strong SE=firm SW=none,fbulk,fperched\n  {hold} -> perched\n  1-({hold}) -> loose"
+            "  when undisturbed S=strong SE=firm SW=none\n  {hold} -> perched\n  1-({hold}) -> loose"
         ),
     );
     let at = s.find("\ncase ").unwrap();
@@ -85,7 +94,7 @@ fn with_round8_wall(dir: PathBuf) -> PathBuf {
 
 /// Without `memory`, runs are bit-identical to the engine before the lever: the hashes of
 /// `grains.csv` below were made with the main-branch binary of 2026-12-13 (commit 0219f13)
-/// for the built-in rules of then (round 8's, rebuilt here from `rules/` with its wall case)
+/// for the built-in rules of then (round 8's: round 9's support file and the wall case of then)
 /// and for round 7's random-support V7hg, with active-region and full updates.
 #[test]
 fn without_memory_runs_are_unchanged() {
@@ -96,7 +105,7 @@ fn without_memory_runs_are_unchanged() {
         )
         .unwrap(),
     ));
-    let round8 = with_round8_wall(rule_dir("round8", &default_support()));
+    let round8 = with_round8_wall(rule_dir("round8", &round9_support()));
     let out = tmp("off-out");
     let base = [
         "pile",
