@@ -139,8 +139,10 @@ fn pile_writes_its_outputs_and_refuses_an_existing_dir() {
     for f in ["grains.csv", "run.json", "pile.png"] {
         assert!(dir.join(f).exists(), "{f}");
     }
-    let run: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap();
+    let run_json = || -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap()
+    };
+    let run = run_json();
     assert_eq!(run["warmup_capped"], 0, "{run}");
     assert!(!err.contains("hit the cap"), "{err}");
     // A cap of 2 updates cuts every grain's avalanche, in the warm-up too: counted apart in
@@ -161,8 +163,7 @@ fn pile_writes_its_outputs_and_refuses_an_existing_dir() {
         "--quiet",
     ]);
     assert_eq!(c, 0, "{err}");
-    let run: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap();
+    let run = run_json();
     assert_eq!(
         (run["warmup_capped"].as_u64(), run["grains_capped"].as_u64()),
         (Some(3), Some(2)),

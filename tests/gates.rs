@@ -15,6 +15,16 @@ fn small() -> GateConfig {
     }
 }
 
+/// A fresh copy of `rules/` in a temporary directory named after `name`.
+fn rules_copy(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for f in gmlg::ruleset::RULE_FILES {
+        std::fs::copy(format!("rules/{f}"), dir.join(f)).unwrap();
+    }
+    dir
+}
+
 #[test]
 fn gates_run_on_the_builtin_rules() {
     let r = run_gates(gmlg::builtin::tables(), &small(), &|| {}).unwrap();
@@ -36,11 +46,7 @@ fn gates_run_on_the_builtin_rules() {
 fn the_any_one_support_of_the_first_draft_builds_towers() {
     // MODEL.md §10: support by any one of SE, S, SW builds a tower at the drop point at
     // p_mu ≥ 0.5; G1 must catch it.
-    let dir = std::env::temp_dir().join(format!("gmlg-gates-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    for f in gmlg::ruleset::RULE_FILES {
-        std::fs::copy(format!("rules/{f}"), dir.join(f)).unwrap();
-    }
+    let dir = rules_copy("gmlg-gates");
     std::fs::write(
         dir.join("support.rules"),
         "family support\nsymmetry mirror\ncase any_one\n  when SE=firm\n  1 -> bulk\ncase below\n  when S=firm\n  1 -> bulk\ndefault loose\n",
@@ -134,11 +140,7 @@ fn v1_judgement_reads_each_criterion() {
 fn g1_fails_when_an_avalanche_never_comes_to_rest() {
     // A floor that sends every mover back and no friction (p_mu = 0): the first grain bounces
     // for ever, so every grain runs into the cap. G1 must count them and fail.
-    let dir = std::env::temp_dir().join(format!("gmlg-gates-bounce-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    for f in gmlg::ruleset::RULE_FILES {
-        std::fs::copy(format!("rules/{f}"), dir.join(f)).unwrap();
-    }
+    let dir = rules_copy("gmlg-gates-bounce");
     let bond = std::fs::read_to_string("rules/bond.rules").unwrap();
     assert_eq!(bond.matches("  1 -> R W").count(), 1);
     std::fs::write(
