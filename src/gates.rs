@@ -36,6 +36,9 @@ pub struct SiloGate {
     pub grains: u64,
     pub p_mu: Vec<f64>,
     pub runs: u32,
+    /// Rows added above the default silo ([`SiloConfig::extra_rows`]): with enough of them
+    /// the silo reaches steady filling.
+    pub extra_rows: usize,
 }
 
 impl SiloGate {
@@ -45,6 +48,7 @@ impl SiloGate {
             grains: 3000,
             p_mu: vec![0.1, 0.3, 0.5, 0.7, 0.9],
             runs: 3,
+            extra_rows: 0,
         }
     }
 }
@@ -241,6 +245,9 @@ pub struct SiloGateRun {
     pub gap: f64,
     /// Standard deviation of the repose angle over the runs (NaN, `null` in JSON, for one run).
     pub repose_sd: f64,
+    /// Mean over the runs of [`crate::silo::Angles::drift`]: how much the slope still rose
+    /// between the first and the last third of the measured samples.
+    pub drift: f64,
     pub seconds: f64,
 }
 
@@ -282,10 +289,14 @@ fn run_silo_gate(
     seed: u64,
     s: &SiloGate,
     c: &GateConfig,
-) -> Result<Option<(f64, f64)>, GmlgError> {
+) -> Result<Option<crate::silo::Angles>, GmlgError> {
     let rules = rules_at(set, p_mu, c)?;
-    let (_, samples) = run_silo(&SiloConfig::new(s.width, s.grains, seed), &rules, &|_| {})?;
-    Ok(angles(&samples).map(|a| (a.angle_of_repose, a.angle_of_marginal_stability)))
+    let cfg = SiloConfig {
+        extra_rows: s.extra_rows,
+        ..SiloConfig::new(s.width, s.grains, seed)
+    };
+    let (_, samples) = run_silo(&cfg, &rules, &|_| {})?;
+    Ok(angles(&samples))
 }
 
 /// What `run_gates` measured and judged.
@@ -361,19 +372,24 @@ pub fn run_gates(
     let mut silo = Vec::new();
     if let Some(s) = &c.silo {
         for &m in &s.p_mu {
-            let got: Vec<(f64, f64)> = silo_raw
+            let got: Vec<&crate::silo::Angles> = silo_raw
                 .iter()
                 .filter(|r| r.0 == m)
-                .filter_map(|r| r.1)
+                .filter_map(|r| r.1.as_ref())
                 .collect();
             // Means over no runs are NaN (0/0): such a p_mu is reported as missing.
             let n = got.len() as f64;
-            let repose = got.iter().map(|a| a.0).sum::<f64>() / n;
-            let marginal = got.iter().map(|a| a.1).sum::<f64>() / n;
+            let mean =
+                |f: fn(&crate::silo::Angles) -> f64| got.iter().map(|a| f(a)).sum::<f64>() / n;
+            let repose = mean(|a| a.angle_of_repose);
+            let marginal = mean(|a| a.angle_of_marginal_stability);
             let sd = if got.len() < 2 {
                 f64::NAN
             } else {
-                (got.iter().map(|a| (a.0 - repose).powi(2)).sum::<f64>() / (got.len() - 1) as f64)
+                (got.iter()
+                    .map(|a| (a.angle_of_repose - repose).powi(2))
+                    .sum::<f64>()
+                    / (got.len() - 1) as f64)
                     .sqrt()
             };
             silo.push(SiloGateRun {
@@ -383,6 +399,7 @@ pub fn run_gates(
                 marginal,
                 gap: marginal - repose,
                 repose_sd: sd,
+                drift: mean(|a| a.drift),
                 seconds: silo_raw.iter().filter(|r| r.0 == m).map(|r| r.2).sum(),
             });
         }
@@ -503,11 +520,18 @@ pub fn run_gates(
             .map(|r| format!("{}", r.p_mu))
             .collect();
         let j = V1Judgement::of(&pts);
+        // Not part of the verdict: a silo whose slope still rises is measured in its filling
+        // transient, not in steady filling (docs/CALIBRATION.md, round 10).
+        let rising: Vec<String> = silo
+            .iter()
+            .filter(|r| r.drift > SILO_DRIFT_NOTE)
+            .map(|r| format!("p_mu {} (+{:.1}°)", r.p_mu, r.drift))
+            .collect();
         gates.push(Gate {
             name: "G4 silo (V1): repose ≥ 30°, rising with p_mu, widening gap".into(),
             pass: j.all() && missing.is_empty() && pts.len() >= 2,
             detail: format!(
-                "W={}, {} run(s) × {} grains: {} (≥30°: {}, rising: {}, widening: {}){}",
+                "W={}, {} run(s) × {} grains: {} (≥30°: {}, rising: {}, widening: {}){}{}",
                 s.width,
                 s.runs,
                 s.grains,
@@ -515,18 +539,33 @@ pub fn run_gates(
                 j.above,
                 j.rising,
                 j.widening,
-                if missing.is_empty() {
-                    String::new()
-                } else {
-                    format!(
-                        "; no angle (too few slope samples) at p_mu {}",
-                        missing.join(", ")
-                    )
-                }
+                listed(
+                    "; no angle (too few slope samples) at p_mu ",
+                    &missing,
+                    ""
+                ),
+                listed(
+                    "; note: the slope still rises between the first and last third of the samples at ",
+                    &rising,
+                    " (a filling transient, not steady filling)"
+                ),
             ),
         });
     }
     Ok(GateReport { runs, silo, gates })
 }
+
+/// `head`, the items joined by ", ", and `tail`; nothing when there are no items.
+fn listed(head: &str, items: &[String], tail: &str) -> String {
+    if items.is_empty() {
+        String::new()
+    } else {
+        format!("{head}{}{tail}", items.join(", "))
+    }
+}
+
+/// Drift of a silo's slope (degrees, last third minus first third of the measured samples)
+/// above which G4 notes that the silo is still in its filling transient.
+pub const SILO_DRIFT_NOTE: f64 = 2.0;
 
 pub const G3_CRITERION: &str = "broad: largest droplet ≥ 5% of the mean pile mass and CV of the outflow per grain ≥ 2; large quasi-periodic events: at least 3 droplets ≥ 5% of the mean mass, with intervals whose CV is below 1";

@@ -200,6 +200,10 @@ struct SiloArgs {
     /// Grains between slope measurements.
     #[arg(long, default_value_t = 10)]
     sample_every: u64,
+    /// Rows added above the default box (1.5·W + 14 rows, room for a 60° heap against the
+    /// wall): with enough of them the surface spans the silo and rises (steady filling).
+    #[arg(long, default_value_t = 0)]
+    extra_rows: usize,
     #[arg(long, default_value_t = 1)]
     seed: u64,
     #[arg(long, default_value_t = 1)]
@@ -247,7 +251,7 @@ struct BenchArgs {
 angle below 15°, and no grain whose avalanche runs into the cap of 20 000 updates: the `capped` column counts them, warm-up \
 included). G2: mean surface angle ≥ 30° at every p_mu, rising with p_mu (within 1°), and the marginal-stability \
 spread (mean pre-avalanche slope minus mean slope) larger at the highest p_mu than at the lowest. G3 (L ≥ 40): largest \
-droplet ≥ 5% of the mean pile mass, CV of the outflow per grain ≥ 2, at least 3 such large droplets with intervals of CV < 1 (judge it with `--grains 10000`: the L = 48 events come every ~2 000 grains). G4 (V1, as `gmlg reproduce` judges it): the closed silo filled next to its left wall, mean angle of repose ≥ 30° at every p_mu, rising (within 1°), and the gap to marginal stability larger at p_mu 0.9 than at 0.1. Angles are least-squares slopes of the surface's flank, from its highest column to the far side."
+droplet ≥ 5% of the mean pile mass, CV of the outflow per grain ≥ 2, at least 3 such large droplets with intervals of CV < 1 (judge it with `--grains 10000`: the L = 48 events come every ~2 000 grains). G4 (V1, as `gmlg reproduce` judges it): the closed silo filled next to its left wall, mean angle of repose ≥ 30° at every p_mu, rising (within 1°), and the gap to marginal stability larger at p_mu 0.9 than at 0.1 (at the last `--silo-pmu` value than at the first). Its `drift` column is how much the slope still rose between the first and last third of a silo's measured samples: above 2° the detail notes a filling transient (not part of the verdict). Angles are least-squares slopes of the surface's flank, from its highest column to the far side."
 )]
 struct GatesArgs {
     /// A small run (L = 24, p_mu 0.2/0.5/0.8, warm-up to stationarity then 1500 grains; one silo run per p_mu for G4): seconds; G3 is not judged.
@@ -287,6 +291,14 @@ struct GatesArgs {
     /// Grains poured per G4 silo run.
     #[arg(long, default_value_t = 3000)]
     silo_grains: u64,
+    /// G4's friction values, comma-separated, rising (default V1's 0.1,0.3,0.5,0.7,0.9; the
+    /// widening gap compares the last with the first).
+    #[arg(long, value_delimiter = ',')]
+    silo_pmu: Option<Vec<f64>>,
+    /// Rows added above G4's silo (see `gmlg silo --extra-rows`): e.g. `--silo-extra-rows 80
+    /// --silo-grains 12000` measures V1 in steady filling (minutes).
+    #[arg(long, default_value_t = 0)]
+    silo_extra_rows: usize,
     /// Rule directory to judge (default: the built-in rules).
     #[arg(long)]
     rules: Option<PathBuf>,
@@ -680,6 +692,7 @@ fn silo(a: SiloArgs) -> Result<()> {
     let mut cfg = gmlg::silo::SiloConfig::new(a.width, a.grains, a.seed);
     cfg.interval = a.interval;
     cfg.sample_every = a.sample_every;
+    cfg.extra_rows = a.extra_rows;
     if let Err(e) = cfg.validate() {
         usage(e);
     }
@@ -759,6 +772,21 @@ fn gates(a: GatesArgs) -> Result<()> {
         s.runs = a.silo_runs.unwrap_or(s.runs);
         s.width = a.silo_width;
         s.grains = a.silo_grains;
+        s.extra_rows = a.silo_extra_rows;
+        if let Some(m) = &a.silo_pmu {
+            s.p_mu = m.clone();
+        }
+    }
+    if let Some(m) = &a.silo_pmu {
+        if m.len() < 2 {
+            usage("--silo-pmu: G4 needs at least two friction values");
+        }
+        if let Some(x) = m.iter().find(|x| !(0.0..=1.0).contains(*x)) {
+            usage(format!("--silo-pmu {x}: a probability must lie in [0, 1]"));
+        }
+        if m.windows(2).any(|w| w[1] <= w[0]) {
+            usage("--silo-pmu: the values must rise");
+        }
     }
     if a.silo_only {
         c.sizes.clear();
@@ -770,9 +798,18 @@ fn gates(a: GatesArgs) -> Result<()> {
         c.silo = None;
     }
     if let Some(s) = &c.silo
-        && let Err(e) = gmlg::silo::SiloConfig::new(s.width, s.grains, c.seed).validate()
+        && let Err(e) = (gmlg::silo::SiloConfig {
+            extra_rows: s.extra_rows,
+            ..gmlg::silo::SiloConfig::new(s.width, s.grains, c.seed)
+        })
+        .validate()
     {
-        usage(format!("G4's silo (--silo-width {}): {e}", s.width));
+        // The silo's own message names `silo`'s flags; here they are the `--silo-…` ones.
+        let e = e
+            .to_string()
+            .replace("--width", "--silo-width")
+            .replace("--grains", "--silo-grains");
+        usage(format!("G4's silo: {e}"));
     }
     let pa = ParamArgs {
         p_k: a.p_k,
@@ -860,16 +897,23 @@ fn gates(a: GatesArgs) -> Result<()> {
     }
     if let Some(s) = &c.silo {
         println!(
-            "silo (G4): W = {}, {} grains, {} run(s) per p_mu",
-            s.width, s.grains, s.runs
+            "silo (G4): W = {}, {} grains, {} run(s) per p_mu{}",
+            s.width,
+            s.grains,
+            s.runs,
+            if s.extra_rows > 0 {
+                format!(", {} extra rows", s.extra_rows)
+            } else {
+                String::new()
+            }
         );
         println!(
-            "{:>5} {:>7} {:>8} {:>6} {:>9}",
-            "p_mu", "repose", "marginal", "gap", "repose sd"
+            "{:>5} {:>7} {:>8} {:>6} {:>9} {:>6}",
+            "p_mu", "repose", "marginal", "gap", "repose sd", "drift"
         );
         for r in &report.silo {
             println!(
-                "{:>5} {:>7.1} {:>8.1} {:>6.1} {:>9}",
+                "{:>5} {:>7.1} {:>8.1} {:>6.1} {:>9} {:>+6.1}",
                 r.p_mu,
                 r.repose,
                 r.marginal,
@@ -878,7 +922,8 @@ fn gates(a: GatesArgs) -> Result<()> {
                     "–".to_string()
                 } else {
                     format!("{:.1}", r.repose_sd)
-                }
+                },
+                r.drift
             );
         }
     }

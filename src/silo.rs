@@ -23,6 +23,10 @@ pub struct SiloConfig {
     /// Update the whole lattice every time (no active-region updating; same results).
     #[serde(default)]
     pub full_updates: bool,
+    /// Rows added above the default box (room for a 60° heap against the wall), so that the
+    /// surface can span the silo wall to wall and rise: steady filling.
+    #[serde(default)]
+    pub extra_rows: usize,
 }
 
 impl SiloConfig {
@@ -35,10 +39,11 @@ impl SiloConfig {
             sample_every: 10,
             drop_height: 4,
             full_updates: false,
+            extra_rows: 0,
         }
     }
     pub fn height(&self) -> usize {
-        (3 * self.width).div_ceil(2) + self.drop_height + 10
+        (3 * self.width).div_ceil(2) + self.drop_height + 10 + self.extra_rows
     }
     pub fn validate(&self) -> Result<(), GmlgError> {
         if self.width < 8 {
@@ -77,10 +82,13 @@ pub struct Angles {
     pub angle_of_marginal_stability: f64,
     pub marginal_uncertainty: f64,
     pub samples_used: usize,
+    /// Mean slope of the last third of the used samples minus that of the first third: near
+    /// zero for a silo filling in steady state, positive while the surface still steepens.
+    pub drift: f64,
     pub method: String,
 }
 
-pub const ANGLE_METHOD: &str = "slope: least-squares line through the highest rest particle of each column more than 1 row above the floor, excluding the two columns next to each wall, over the flank from the highest column (the summit) to the far wall, in degrees; the first 30% of the samples are discarded as filling transient; angle of repose = mean slope; angle of marginal stability = mean of the pre-avalanche slopes (samples that are the maximum of their ±3-sample neighbourhood); uncertainties = standard error from 10 blocks (repose) and the standard error of the pre-avalanche slopes (marginal)";
+pub const ANGLE_METHOD: &str = "slope: least-squares line through the highest rest particle of each column more than 1 row above the floor, excluding the two columns next to each wall, over the flank from the highest column (the summit) to the far wall, in degrees; the first 30% of the samples are discarded as filling transient; angle of repose = mean slope; angle of marginal stability = mean of the pre-avalanche slopes (samples that are the maximum of their ±3-sample neighbourhood); uncertainties = standard error from 10 blocks (repose) and the standard error of the pre-avalanche slopes (marginal); drift = mean slope of the last third of the used samples minus that of the first third (positive while the surface still steepens: not yet steady filling)";
 
 /// Derive the two angles from a slope series.
 pub fn angles(samples: &[SlopeSample]) -> Option<Angles> {
@@ -113,7 +121,10 @@ pub fn angles(samples: &[SlopeSample]) -> Option<Angles> {
     } else {
         (mean, se)
     };
+    let third = a.len() / 3;
+    let part = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
     Some(Angles {
+        drift: part(&a[a.len() - third..]) - part(&a[..third]),
         angle_of_repose: mean,
         repose_uncertainty: se,
         angle_of_marginal_stability: pm,
@@ -223,7 +234,7 @@ pub fn write_outputs(
     let ang = angles(samples);
     let j = serde_json::json!({
         "gmlg_version": crate::VERSION, "rules_hash": format!("{:016x}", rules.set.rules_hash()),
-        "width": cfg.width, "grains": cfg.grains, "interval": cfg.interval, "seed": cfg.seed,
+        "width": cfg.width, "height": cfg.height(), "grains": cfg.grains, "interval": cfg.interval, "seed": cfg.seed,
         "params": rules.params, "samples": samples.len(), "wall_seconds": wall_seconds,
         "angles": ang,
     });

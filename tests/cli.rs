@@ -248,4 +248,65 @@ fn gates_silo_only_runs_g4_alone() {
     let (c, _, err) = gmlg(&["gates", "--quick", "--silo-width", "4"]);
     assert_eq!(c, 2, "{err}");
     assert!(err.contains("at least 8 columns"), "{err}");
+    assert!(
+        err.contains("G4's silo: ") && err.contains("--silo-width 4"),
+        "{err}"
+    );
+    assert!(
+        !err.contains("(--silo-width"),
+        "the width is named once: {err}"
+    );
+    // --silo-pmu replaces V1's frictions; it needs two or more rising probabilities.
+    let (c, out, err) = gmlg(&[&small[..], &["--silo-pmu", "0.2,0.8", "--json"]].concat());
+    assert_eq!(c, 0, "{err}");
+    let j: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let pm: Vec<f64> = j["silo"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["p_mu"].as_f64().unwrap())
+        .collect();
+    assert_eq!(pm, [0.2, 0.8]);
+    assert!(j["silo"][0]["drift"].is_number(), "{out}");
+    for (bad, why) in [
+        ("0.2", "at least two"),
+        ("0.5,0.2", "must rise"),
+        ("0.2,1.5", "[0, 1]"),
+    ] {
+        let (c, _, err) = gmlg(&["gates", "--silo-only", "--silo-pmu", bad]);
+        assert_eq!(c, 2, "{bad}: {err}");
+        assert!(err.contains(why), "{bad}: {err}");
+    }
+}
+
+#[test]
+fn silo_extra_rows_make_room_for_steady_filling() {
+    let dir = std::env::temp_dir().join(format!("gmlg-cli-tall-{}", std::process::id()));
+    let run = |extra: &str| -> serde_json::Value {
+        let d = dir.join(extra);
+        let (c, _, err) = gmlg(&[
+            "silo",
+            "--width",
+            "10",
+            "--grains",
+            "3000",
+            "--extra-rows",
+            extra,
+            "--out",
+            d.to_str().unwrap(),
+            "--force",
+            "--quiet",
+        ]);
+        assert_eq!(c, 0, "{err}");
+        serde_json::from_str(&std::fs::read_to_string(d.join("angle.json")).unwrap()).unwrap()
+    };
+    let (short, tall) = (run("0"), run("30"));
+    // The default box: 1.5·W + drop height 4 + 10 rows; the extra rows come on top.
+    assert_eq!(short["height"], 29, "{short}");
+    assert_eq!(tall["height"], 59, "{tall}");
+    // The short box is full long before 3 000 grains; the tall one holds many more.
+    let n = |j: &serde_json::Value| j["samples"].as_u64().unwrap();
+    assert!(n(&tall) > n(&short) + 20, "{} vs {}", n(&tall), n(&short));
+    assert!(tall["angles"]["drift"].is_number(), "{tall}");
+    std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -442,3 +442,29 @@ fn resume_during_the_auto_warmup_gives_the_same_grains_csv() {
     assert_eq!(sc.warmup_trend, sa.warmup_trend);
     let _ = std::fs::remove_dir_all(base);
 }
+
+#[test]
+fn the_silo_drift_tells_a_rising_slope_from_steady_filling() {
+    use gmlg::silo::{SlopeSample, angles};
+    let series = |f: &dyn Fn(usize) -> f64| -> Vec<SlopeSample> {
+        (0..300)
+            .map(|i| SlopeSample {
+                grain: 10 * i as u64,
+                update: 100 * i as u64,
+                angle: f(i),
+            })
+            .collect()
+    };
+    // Steady filling: a sawtooth between 40° and 46° (period 20 samples) has no drift, and its
+    // marginal stability (the pre-avalanche tops) lies above the mean.
+    let saw = angles(&series(&|i| 40.0 + 0.3 * (i % 20) as f64)).unwrap();
+    assert!(saw.drift.abs() < 0.3, "{saw:?}");
+    assert!(
+        saw.angle_of_marginal_stability - saw.angle_of_repose > 2.0,
+        "{saw:?}"
+    );
+    // A surface still steepening by 0.02° per sample: the 210 used samples rise by 4.2°, and
+    // the last third's mean lies 140 samples (2.8°) above the first third's.
+    let rise = angles(&series(&|i| 50.0 + 0.02 * i as f64)).unwrap();
+    assert!((rise.drift - 2.8).abs() < 0.05, "{rise:?}");
+}

@@ -78,6 +78,7 @@ fn the_silo_gate_judges_v1_on_silo_runs() {
             grains: 900,
             p_mu: vec![0.1, 0.9],
             runs: 2,
+            extra_rows: 0,
         }),
         ..small()
     };
