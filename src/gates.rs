@@ -520,13 +520,7 @@ pub fn run_gates(
             .map(|r| format!("{}", r.p_mu))
             .collect();
         let j = V1Judgement::of(&pts);
-        // Not part of the verdict: a silo whose slope still rises is measured in its filling
-        // transient, not in steady filling (docs/CALIBRATION.md, round 10).
-        let rising: Vec<String> = silo
-            .iter()
-            .filter(|r| r.drift > SILO_DRIFT_NOTE)
-            .map(|r| format!("p_mu {} (+{:.1}°)", r.p_mu, r.drift))
-            .collect();
+        let drifts: Vec<(f64, f64)> = silo.iter().map(|r| (r.p_mu, r.drift)).collect();
         gates.push(Gate {
             name: "G4 silo (V1): repose ≥ 30°, rising with p_mu, widening gap".into(),
             pass: j.all() && missing.is_empty() && pts.len() >= 2,
@@ -539,16 +533,8 @@ pub fn run_gates(
                 j.above,
                 j.rising,
                 j.widening,
-                listed(
-                    "; no angle (too few slope samples) at p_mu ",
-                    &missing,
-                    ""
-                ),
-                listed(
-                    "; note: the slope still rises between the first and last third of the samples at ",
-                    &rising,
-                    " (a filling transient, not steady filling)"
-                ),
+                listed("; no angle (too few slope samples) at p_mu ", &missing, ""),
+                drift_note(&drifts),
             ),
         });
     }
@@ -562,6 +548,22 @@ fn listed(head: &str, items: &[String], tail: &str) -> String {
     } else {
         format!("{head}{}{tail}", items.join(", "))
     }
+}
+
+/// The note G4 and `gmlg reproduce` add to V1 (not part of the verdict) for the (p_mu, drift)
+/// points whose drift exceeds [`SILO_DRIFT_NOTE`]: such a silo is measured in its filling
+/// transient, not in steady filling (docs/CALIBRATION.md, round 10). Empty when none does.
+pub fn drift_note(drifts: &[(f64, f64)]) -> String {
+    let rising: Vec<String> = drifts
+        .iter()
+        .filter(|d| d.1 > SILO_DRIFT_NOTE)
+        .map(|d| format!("p_mu {} (+{:.1}°)", d.0, d.1))
+        .collect();
+    listed(
+        "; note: the slope still rises between the first and last third of the samples at ",
+        &rising,
+        " (a filling transient, not steady filling)",
+    )
 }
 
 /// Drift of a silo's slope (degrees, last third minus first third of the measured samples)

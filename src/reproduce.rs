@@ -181,6 +181,9 @@ pub fn verdicts(dir: &Path) -> Result<Vec<Verdict>, GmlgError> {
     // V1: silo angles.
     let silo = dir.join("sweeps/silo/merged/silo");
     let mut angles: BTreeMap<String, (Vec<f64>, Vec<f64>)> = BTreeMap::new();
+    // Per p_mu, the slope's drift of each run (merged sweeps made before it was recorded
+    // have no such column).
+    let mut drifts: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     if let Ok(rd) = std::fs::read_dir(&silo) {
         for e in rd.flatten() {
             let name = e.file_name().to_string_lossy().to_string();
@@ -191,9 +194,13 @@ pub fn verdicts(dir: &Path) -> Result<Vec<Verdict>, GmlgError> {
                 let mut lines = text.lines();
                 let head: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
                 let col = |n: &str| head.iter().position(|h| h.starts_with(n));
+                let dcol = col("drift");
                 if let (Some(a), Some(m)) = (col("angle_of_repose"), col("angle_of_marginal")) {
                     for line in lines {
                         let f: Vec<&str> = line.split(',').collect();
+                        if let Some(d) = dcol.and_then(|c| f.get(c)?.parse::<f64>().ok()) {
+                            drifts.entry(p.to_string()).or_default().push(d);
+                        }
                         if let (Some(x), Some(y)) = (
                             f.get(a).and_then(|s| s.parse().ok()),
                             f.get(m).and_then(|s| s.parse().ok()),
@@ -217,7 +224,11 @@ pub fn verdicts(dir: &Path) -> Result<Vec<Verdict>, GmlgError> {
             rising,
             widening,
         } = crate::gates::V1Judgement::of(&pts);
-        let s = crate::gates::V1Judgement::points_text(&pts);
+        let d: Vec<(f64, f64)> = drifts
+            .iter()
+            .filter_map(|(p, d)| Some((p.parse().ok()?, mean(d))))
+            .collect();
+        let s = crate::gates::V1Judgement::points_text(&pts) + &crate::gates::drift_note(&d);
         (
             s,
             match (rising, above, widening) {

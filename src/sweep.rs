@@ -1254,7 +1254,7 @@ impl Sweep {
                 Task::Silo(_) => {
                     let mut out = String::from("task,run,seed,grain,update,angle_deg\n");
                     let mut ang = String::from(
-                        "task,run,seed,angle_of_repose,repose_uncertainty,angle_of_marginal_stability,marginal_uncertainty,samples_used\n",
+                        "task,run,seed,angle_of_repose,repose_uncertainty,angle_of_marginal_stability,marginal_uncertainty,samples_used,drift\n",
                     );
                     for &n in &done {
                         let t = &self.tasks[n];
@@ -1273,7 +1273,7 @@ impl Sweep {
                         let g = &a["angles"];
                         let f = |k: &str| g[k].as_f64().map_or(String::new(), |x| x.to_string());
                         ang.push_str(&format!(
-                            "{n},{},{},{},{},{},{},{}\n",
+                            "{n},{},{},{},{},{},{},{},{}\n",
                             t.run(),
                             t.seed(),
                             f("angle_of_repose"),
@@ -1282,7 +1282,8 @@ impl Sweep {
                             f("marginal_uncertainty"),
                             g["samples_used"]
                                 .as_u64()
-                                .map_or(String::new(), |x| x.to_string())
+                                .map_or(String::new(), |x| x.to_string()),
+                            f("drift"),
                         ));
                     }
                     write_file(&gdir.join("slope.csv"), &out)?;

@@ -170,3 +170,16 @@ fn g1_fails_when_an_avalanche_never_comes_to_rest() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn the_drift_note_names_the_silos_still_steepening() {
+    use gmlg::gates::drift_note;
+    assert_eq!(drift_note(&[(0.1, 0.5), (0.5, -4.3), (0.9, 1.9)]), "");
+    let n = drift_note(&[(0.1, 0.5), (0.7, 7.04), (0.9, 6.0)]);
+    assert!(
+        n.starts_with("; note: the slope still rises")
+            && n.contains("at p_mu 0.7 (+7.0°), p_mu 0.9 (+6.0°) (a filling transient"),
+        "{n}"
+    );
+    assert!(!n.contains("0.1"), "{n}");
+}

@@ -481,6 +481,14 @@ fn a_silo_sweep_runs_and_merges() {
     ok(&["sweep", "merge", s(&d)]);
     let ang = std::fs::read_to_string(d.join("merged/silo/W10_pmu0.5/angles.csv")).unwrap();
     assert_eq!(ang.lines().count(), 3, "{ang}");
+    assert!(
+        ang.lines().next().unwrap().ends_with(",samples_used,drift"),
+        "{ang}"
+    );
+    for row in ang.lines().skip(1) {
+        let drift = row.rsplit(',').next().unwrap();
+        assert!(drift.parse::<f64>().is_ok(), "each run's drift: {ang}");
+    }
     let slope = std::fs::read_to_string(d.join("merged/silo/W10_pmu0.5/slope.csv")).unwrap();
     assert!(slope.starts_with("task,run,seed,grain,update,angle_deg\n0,0,"));
     let e = fails(
