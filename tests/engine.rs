@@ -472,7 +472,10 @@ fn avx512_passes_give_the_scalar_result() {
             assert!(done * share > c, "{what}: {done} of {c}");
             let nodes = (wd * ht * 25) as u64;
             if density * 6.0 > 0.3 {
-                let share = if periodic { 3 } else { 10 };
+                // A small dense closed box is mostly bulk, whose movers draw friction: since
+                // round 10's fluidized pocket keeps more of it bulk, the vector pass takes
+                // 9 % of the 50×13 box's nodes (above 10 % with round 9's rules).
+                let share = if periodic { 3 } else { 15 };
                 let done = v.profile.vector_nodes;
                 assert!(done * share > nodes, "{what}: {done} of {nodes}");
             } else {
