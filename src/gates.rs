@@ -51,6 +51,14 @@ impl SiloGate {
             extra_rows: 0,
         }
     }
+
+    /// The silo of one G4 run.
+    pub fn config(&self, seed: u64) -> SiloConfig {
+        SiloConfig {
+            extra_rows: self.extra_rows,
+            ..SiloConfig::new(self.width, self.grains, seed)
+        }
+    }
 }
 
 impl GateConfig {
@@ -291,11 +299,7 @@ fn run_silo_gate(
     c: &GateConfig,
 ) -> Result<Option<crate::silo::Angles>, GmlgError> {
     let rules = rules_at(set, p_mu, c)?;
-    let cfg = SiloConfig {
-        extra_rows: s.extra_rows,
-        ..SiloConfig::new(s.width, s.grains, seed)
-    };
-    let (_, samples) = run_silo(&cfg, &rules, &|_| {})?;
+    let (_, samples) = run_silo(&s.config(seed), &rules, &|_| {})?;
     Ok(angles(&samples))
 }
 

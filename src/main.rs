@@ -81,11 +81,18 @@ impl ParamArgs {
     }
     fn check(&self) -> Result<(), String> {
         for (flag, v) in [("--pk", self.p_k), ("--pmu", self.p_mu), ("--pg", self.p_g)] {
-            if !(0.0..=1.0).contains(&v) || v.is_nan() {
-                return Err(format!("{flag} {v}: a probability must lie in [0, 1]"));
-            }
+            check_probability(flag, v)?;
         }
         Ok(())
+    }
+}
+
+/// `flag v` must be a probability (NaN is not).
+pub(crate) fn check_probability(flag: &str, v: f64) -> Result<(), String> {
+    if (0.0..=1.0).contains(&v) {
+        Ok(())
+    } else {
+        Err(format!("{flag} {v}: a probability must lie in [0, 1]"))
     }
 }
 
@@ -781,8 +788,8 @@ fn gates(a: GatesArgs) -> Result<()> {
         if m.len() < 2 {
             usage("--silo-pmu: G4 needs at least two friction values");
         }
-        if let Some(x) = m.iter().find(|x| !(0.0..=1.0).contains(*x)) {
-            usage(format!("--silo-pmu {x}: a probability must lie in [0, 1]"));
+        for &x in m {
+            check_probability("--silo-pmu", x).unwrap_or_else(|e| usage(e));
         }
         if m.windows(2).any(|w| w[1] <= w[0]) {
             usage("--silo-pmu: the values must rise");
@@ -798,11 +805,7 @@ fn gates(a: GatesArgs) -> Result<()> {
         c.silo = None;
     }
     if let Some(s) = &c.silo
-        && let Err(e) = (gmlg::silo::SiloConfig {
-            extra_rows: s.extra_rows,
-            ..gmlg::silo::SiloConfig::new(s.width, s.grains, c.seed)
-        })
-        .validate()
+        && let Err(e) = s.config(c.seed).validate()
     {
         // The silo's own message names `silo`'s flags; here they are the `--silo-…` ones.
         let e = e
@@ -817,10 +820,8 @@ fn gates(a: GatesArgs) -> Result<()> {
         p_g: a.p_g,
         rules: a.rules.clone(),
     };
-    for m in &c.p_mu {
-        if !(0.0..=1.0).contains(m) {
-            usage(format!("--pmu {m}: a probability must lie in [0, 1]"));
-        }
+    for &m in &c.p_mu {
+        check_probability("--pmu", m).unwrap_or_else(|e| usage(e));
     }
     if c.sizes.iter().any(|&l| l < 4) {
         usage("--sizes: every L must be at least 4");

@@ -57,9 +57,7 @@ pub(crate) fn run(a: ReproduceArgs) -> Result<()> {
     let t0 = Instant::now();
     let full = a.full;
     for (flag, v) in [("--pk", a.p_k), ("--pg", a.p_g)] {
-        if !(0.0..=1.0).contains(&v) {
-            usage(format!("{flag} {v}: a probability must lie in [0, 1]"));
-        }
+        crate::check_probability(flag, v).unwrap_or_else(|e| usage(e));
     }
     let exps = experiments(full, a.rules.clone(), a.seed, a.p_k, a.p_g);
     let mut commands = vec![format!(
