@@ -196,10 +196,10 @@ struct PileArgs {
 #[derive(Args)]
 struct SiloArgs {
     /// Interior columns of the silo.
-    #[arg(long, default_value_t = 40)]
+    #[arg(long, default_value_t = gmlg::reproduce::SILO_FULL.0)]
     width: usize,
-    /// Grains to pour.
-    #[arg(long, default_value_t = 3000)]
+    /// Grains to pour (the defaults are V1's protocol in `gmlg reproduce --full`).
+    #[arg(long, default_value_t = gmlg::reproduce::SILO_FULL.1)]
     grains: u64,
     /// Updates between two poured grains.
     #[arg(long, default_value_t = 10)]
@@ -208,8 +208,10 @@ struct SiloArgs {
     #[arg(long, default_value_t = 10)]
     sample_every: u64,
     /// Rows added above the default box (1.5·W + 14 rows, room for a 60° heap against the
-    /// wall): with enough of them the surface spans the silo and rises (steady filling).
-    #[arg(long, default_value_t = 0)]
+    /// wall): with enough of them the surface spans the silo and rises (steady filling); 0
+    /// measures the heap in the bare box, which at high friction is still steepening when
+    /// the box is full.
+    #[arg(long, default_value_t = gmlg::reproduce::SILO_FULL.2)]
     extra_rows: usize,
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -257,11 +259,11 @@ struct BenchArgs {
     after_help = "G1: a stationary half-pile for every p_mu (no tower reaching the drop zone, no flat layer with a mean \
 angle below 15°, and no grain whose avalanche runs into the cap of 20 000 updates: the `capped` column counts them, warm-up \
 included). G2: mean surface angle ≥ 30° at every p_mu, rising with p_mu (within 1°), and the marginal-stability \
-spread (mean pre-avalanche slope minus mean slope) larger at the highest p_mu than at the lowest. G3 (L ≥ 40): largest \
-droplet ≥ 5% of the mean pile mass, CV of the outflow per grain ≥ 2, at least 3 such large droplets with intervals of CV < 1 (judge it with `--grains 10000`: the L = 48 events come every ~2 000 grains). G4 (V1, as `gmlg reproduce` judges it): the closed silo filled next to its left wall, mean angle of repose ≥ 30° at every p_mu, rising (within 1°), and the gap to marginal stability larger at p_mu 0.9 than at 0.1 (at the last `--silo-pmu` value than at the first). Its `drift` column is how much the slope still rose between the first and last third of a silo's measured samples: above 2° the detail notes a filling transient (not part of the verdict). Angles are least-squares slopes of the surface's flank, from its highest column to the far side."
+spread (mean pre-avalanche slope minus mean slope) growing with p_mu the same way (within 1°, larger at the highest p_mu than at the lowest). G3 (L ≥ 40): largest \
+droplet ≥ 5% of the mean pile mass, CV of the outflow per grain ≥ 2, at least 3 such large droplets with intervals of CV < 1 (judge it with `--grains 10000`: the L = 48 events come every ~2 000 grains). G4 (V1, as `gmlg reproduce` judges it): the closed silo filled next to its left wall in steady filling, mean angle of repose ≥ 30° at every p_mu (as printed, to 0.1°), rising (within 1°), and the gap to marginal stability growing with p_mu (within 1° from one p_mu to the next) and larger at p_mu 0.9 than at 0.1 (at the last `--silo-pmu` value than at the first). Its `drift` column is how much the slope still rose between the first and last third of a silo's measured samples: above 2° the detail notes a filling transient (not part of the verdict). Angles are slopes of the surface's flank, from its highest column to the far side: least squares for the half-piles (measured at rest), the Theil–Sen median of pairwise slopes for the silo (measured while it is poured, with a filling front on its surface)."
 )]
 struct GatesArgs {
-    /// A small run (L = 24, p_mu 0.2/0.5/0.8, warm-up to stationarity then 1500 grains; one silo run per p_mu for G4): seconds; G3 is not judged.
+    /// A small run (L = 24, p_mu 0.2/0.5/0.8, warm-up to stationarity then 1500 grains; one silo run per p_mu for G4): half a minute; G3 is not judged.
     #[arg(long)]
     quick: bool,
     /// Sizes L (comma-separated); default 24,48 (quick: 24).
@@ -284,27 +286,29 @@ struct GatesArgs {
     p_g: f64,
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Only the silo gate G4 (no half-piles, G1–G3 not judged): V1 in seconds.
+    /// Only the silo gate G4 (no half-piles, G1–G3 not judged): V1 in half a minute.
     #[arg(long, conflicts_with_all = ["sizes", "quick"])]
     silo_only: bool,
     /// Silo runs per p_mu for G4, the angle of repose of V1 (the silo of `gmlg reproduce
-    /// --full`: W = 40, 3000 grains, p_mu 0.1/0.3/0.5/0.7/0.9; seconds); default 3 (quick: 1);
-    /// 0 skips G4.
+    /// --full`: steady filling of a W = 40 silo, 12 000 grains, p_mu 0.1/0.3/0.5/0.7/0.9;
+    /// ~10 s per run); default 3 (quick: 1); 0 skips G4.
     #[arg(long)]
     silo_runs: Option<u32>,
     /// Interior width of G4's silo.
-    #[arg(long, default_value_t = 40)]
+    #[arg(long, default_value_t = gmlg::reproduce::SILO_FULL.0)]
     silo_width: usize,
     /// Grains poured per G4 silo run.
-    #[arg(long, default_value_t = 3000)]
+    #[arg(long, default_value_t = gmlg::reproduce::SILO_FULL.1)]
     silo_grains: u64,
     /// G4's friction values, comma-separated, rising (default V1's 0.1,0.3,0.5,0.7,0.9; the
     /// widening gap compares the last with the first).
     #[arg(long, value_delimiter = ',')]
     silo_pmu: Option<Vec<f64>>,
-    /// Rows added above G4's silo (see `gmlg silo --extra-rows`): e.g. `--silo-extra-rows 80
-    /// --silo-grains 12000` measures V1 in steady filling (minutes).
-    #[arg(long, default_value_t = 0)]
+    /// Rows added above the box of G4's silo (see `gmlg silo --extra-rows`), so that the
+    /// surface spans the silo and rises: steady filling, the paper's method. 0 with
+    /// `--silo-grains 3000` is the bare box's heap of rounds 9–10 (still steepening at high
+    /// friction).
+    #[arg(long, default_value_t = gmlg::reproduce::SILO_FULL.2)]
     silo_extra_rows: usize,
     /// Rule directory to judge (default: the built-in rules).
     #[arg(long)]

@@ -348,21 +348,59 @@ pub fn slope_angle(profile: &[f64], first_col: usize, min_height: f64) -> Option
     Some((-sxy / sxx).atan().to_degrees())
 }
 
+/// The summit of a profile: its highest column (the first, if several are as high).
+fn summit(profile: &[f64]) -> Option<usize> {
+    profile
+        .iter()
+        .enumerate()
+        .fold(None::<(usize, f64)>, |m, (k, &h)| match m {
+            Some((_, mh)) if mh >= h => m,
+            _ => Some((k, h)),
+        })
+        .map(|m| m.0)
+}
+
 /// [`slope_angle`] of the flank that falls away from the summit: the profile from its highest
 /// column (the first, if several are as high) on. A silo poured next to a wall can make a heap
 /// whose summit stands a few columns from the wall, with a short slope rising toward it (the
 /// impact digs a crater at the pour point); a line through the whole profile mixes the two
 /// flanks and reads the angle low.
 pub fn flank_angle(profile: &[f64], first_col: usize, min_height: f64) -> Option<f64> {
-    let top = profile
+    let top = summit(profile)?;
+    slope_angle(&profile[top..], first_col + top, min_height)
+}
+
+/// [`flank_angle`] with a robust line: the Theil–Sen slope (the median of the slopes between
+/// every pair of flank columns above `min_height`) instead of least squares. A silo measured
+/// while it is poured has a filling front (a fresh layer spreading up from the far wall, a
+/// step in the surface) and grains resting on the flowing layer; least squares reads an exact
+/// 30° lattice surface with such a front as 29.4° (docs/CALIBRATION.md round 11), the median
+/// reads 30.0°.
+pub fn flank_angle_robust(profile: &[f64], min_height: f64) -> Option<f64> {
+    let top = summit(profile)?;
+    let pts: Vec<(f64, f64)> = profile[top..]
         .iter()
         .enumerate()
-        .fold(None::<(usize, f64)>, |m, (k, &h)| match m {
-            Some((_, mh)) if mh >= h => m,
-            _ => Some((k, h)),
-        })?
-        .0;
-    slope_angle(&profile[top..], first_col + top, min_height)
+        .filter(|(_, h)| **h > min_height)
+        .map(|(k, h)| (k as f64 * 3f64.sqrt() / 2.0, *h))
+        .collect();
+    if pts.len() < 3 {
+        return None;
+    }
+    let mut slopes = Vec::with_capacity(pts.len() * (pts.len() - 1) / 2);
+    for (a, p) in pts.iter().enumerate() {
+        for q in &pts[a + 1..] {
+            slopes.push(-(q.1 - p.1) / (q.0 - p.0));
+        }
+    }
+    slopes.sort_by(|a, b| a.total_cmp(b));
+    let n = slopes.len();
+    let median = if n % 2 == 1 {
+        slopes[n / 2]
+    } else {
+        (slopes[n / 2 - 1] + slopes[n / 2]) / 2.0
+    };
+    Some(median.atan().to_degrees())
 }
 
 /// A checkpoint of a pile run: enough to continue exactly (random streams are derived from

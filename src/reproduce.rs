@@ -18,6 +18,11 @@ pub struct Experiment {
     pub spec: PlanSpec,
 }
 
+/// V1's silo in `--full`: width, grains poured, rows above the default box (steady filling).
+pub const SILO_FULL: (usize, u64, usize) = (40, 12_000, 80);
+/// V1's silo in `--quick`: the same protocol, small.
+pub const SILO_QUICK: (usize, u64, usize) = (20, 1_500, 40);
+
 /// The experiments, at quick or full (paper-like) statistics.
 pub fn experiments(
     full: bool,
@@ -34,13 +39,17 @@ pub fn experiments(
         s.p_g = p_g;
         s
     };
+    // V1 in steady filling, the paper's method: rows above the heap's box let the surface
+    // span the silo and rise (docs/CALIBRATION.md rounds 10 and 11; a 3 000-grain heap in the
+    // bare box is still steepening at high friction).
     let mut silo = pile(
-        vec![if full { 40 } else { 20 }],
+        vec![if full { SILO_FULL.0 } else { SILO_QUICK.0 }],
         vec![0.1, 0.3, 0.5, 0.7, 0.9],
         if full { 3 } else { 1 },
-        if full { 3000 } else { 500 },
+        if full { SILO_FULL.1 } else { SILO_QUICK.1 },
     );
     silo.kind = Kind::Silo;
+    silo.extra_rows = if full { SILO_FULL.2 } else { SILO_QUICK.2 };
     vec![
         Experiment {
             name: "silo",
@@ -246,7 +255,7 @@ pub fn verdicts(dir: &Path) -> Result<Vec<Verdict>, GmlgError> {
         paper: "rises with p_mu, never below 30°; gap to marginal stability grows".into(),
         measured: v1m,
         verdict: v1v,
-        note: "mean repose angle (+ marginal − repose) per p_mu".into(),
+        note: "mean repose angle (marginal − repose) per p_mu, in steady filling (`gmlg silo` defaults: W = 40, 12 000 grains, 80 rows above the heap's box); 'reproduced': every angle ≥ 30° as printed, and the angle and the gap each growing with p_mu (no step down of more than 1°, the last above the first)".into(),
     });
 
     // V2, V3: mass series at p_mu = 0.34. A spectral peak must be a local maximum inside the
@@ -417,11 +426,10 @@ pub fn verdicts(dir: &Path) -> Result<Vec<Verdict>, GmlgError> {
             )
         }),
         verdict: match &se {
-            Some(f) if (f.c_fixed - 2.0).abs() < 2.0 * (0.2 + f.c_fixed_err) => "reproduced",
-            Some(f) if f.chi2_dof_fixed < 3.0 => "partly",
-            _ => "not",
+            Some(f) => v5_verdict(f.c_fixed, f.c_fixed_err, f.chi2_dof_fixed),
+            None => "not",
         },
-        note: "'partly': the stretched exponential fits (χ²/dof < 3) but c differs".into(),
+        note: "'reproduced': the stretched exponential with γ = 0.34 fits (χ²/dof < 3) and c agrees within two combined standard errors; 'partly': one of the two".into(),
     });
     let fr = read_merged_piles(&dir.join("sweeps/friction/merged")).unwrap_or_default();
     let breadth: Vec<(String, f64, f64)> = fr
@@ -470,6 +478,19 @@ pub fn verdicts(dir: &Path) -> Result<Vec<Verdict>, GmlgError> {
             .into(),
     });
     Ok(v)
+}
+
+/// V5's verdict from the fit with γ fixed at 0.34: the paper's c = 2.0 ± 0.2 is only
+/// reproduced where the stretched exponential describes the data (χ²/dof < 3); a c that
+/// agrees from a fit that does not hold, or a good fit with another c, is "partly".
+pub fn v5_verdict(c: f64, c_err: f64, chi2_dof: f64) -> &'static str {
+    let agrees = (c - 2.0).abs() < 2.0 * (0.2 + c_err);
+    let fits = chi2_dof < 3.0;
+    match (agrees, fits) {
+        (true, true) => "reproduced",
+        (true, false) | (false, true) => "partly",
+        (false, false) => "not",
+    }
 }
 
 /// Write `report.md` with the verdicts, the plots found in `analysis/`, and the commands.

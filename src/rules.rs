@@ -303,6 +303,17 @@ impl Rules {
         }
     }
 
+    /// The mode the engine's support computation runs in: [`Rules::support_memory`], except
+    /// that a random table without memory runs as `MEMORY_REDRAW` (every random outcome
+    /// redrawn in every update, counter-based, so that it can be updated incrementally).
+    pub fn support_engine_mode(&self) -> u8 {
+        use crate::ruleset::tables::{MEMORY_OFF, MEMORY_REDRAW};
+        match self.support_memory() {
+            MEMORY_OFF if !self.support_deterministic() => MEMORY_REDRAW,
+            m => m,
+        }
+    }
+
     /// Whether an entry needs a random number at these parameter values.
     #[inline(always)]
     pub fn is_det(t: &Lookup, idx: usize) -> bool {

@@ -2,7 +2,7 @@
 //! point next to the left wall at a steady rate; the surface slope is fitted over time.
 
 use crate::error::GmlgError;
-use crate::pile::{flank_angle, surface_profile};
+use crate::pile::{flank_angle_robust, surface_profile};
 use crate::rules::Rules;
 use crate::ruleset::lattice::NodeState;
 use crate::step::step;
@@ -88,7 +88,7 @@ pub struct Angles {
     pub method: String,
 }
 
-pub const ANGLE_METHOD: &str = "slope: least-squares line through the highest rest particle of each column more than 1 row above the floor, excluding the two columns next to each wall, over the flank from the highest column (the summit) to the far wall, in degrees; the first 30% of the samples are discarded as filling transient; angle of repose = mean slope; angle of marginal stability = mean of the pre-avalanche slopes (samples that are the maximum of their ±3-sample neighbourhood); uncertainties = standard error from 10 blocks (repose) and the standard error of the pre-avalanche slopes (marginal); drift = mean slope of the last third of the used samples minus that of the first third (positive while the surface still steepens: not yet steady filling)";
+pub const ANGLE_METHOD: &str = "slope: Theil–Sen line (the median of the slopes between every pair of columns) through the highest rest particle of each column more than 1 row above the floor, excluding the two columns next to each wall, over the flank from the highest column (the summit) to the far wall, in degrees; the first 30% of the samples are discarded as filling transient; angle of repose = mean slope; angle of marginal stability = mean of the pre-avalanche slopes (samples that are the maximum of their ±3-sample neighbourhood); uncertainties = standard error from 10 blocks (repose) and the standard error of the pre-avalanche slopes (marginal); drift = mean slope of the last third of the used samples minus that of the first third (positive while the surface still steepens: not yet steady filling)";
 
 /// Derive the two angles from a slope series.
 pub fn angles(samples: &[SlopeSample]) -> Option<Angles> {
@@ -196,7 +196,7 @@ pub fn run_silo_observed(
         }
         if (g + 1) % cfg.sample_every == 0 {
             let prof = surface_profile(&w, 3, cfg.width - 2);
-            if let Some(a) = flank_angle(&prof, 3, 1.0) {
+            if let Some(a) = flank_angle_robust(&prof, 1.0) {
                 samples.push(SlopeSample {
                     grain: g + 1,
                     update: w.update,

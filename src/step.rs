@@ -249,6 +249,32 @@ fn support_of<B: BulkView + ?Sized>(
     }
 }
 
+/// [`support_of`] for a random table without memory (`MEMORY_REDRAW`): a random outcome is
+/// drawn with the node's number for this update (`memory_draw`), as `support_mem` draws it.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn support_redraw<B: BulkView + ?Sized>(
+    g: Geo,
+    node: &[u8],
+    hb: &[u8],
+    bulk: &B,
+    rules: &Rules,
+    key: (u64, u64),
+    i: usize,
+    j: usize,
+) -> u8 {
+    match support_input(g, node, hb, bulk, i, j) {
+        None => B_NONE,
+        Some(idx) => {
+            let r = memory_draw(key.0, key.1, i * g.h + j);
+            match rules.pick_with(&rules.support, idx, r) as u8 {
+                0 => B_LOOSE,
+                b => b,
+            }
+        }
+    }
+}
+
 /// `SupportMemory::last` of a node that held no rest particle at its last evaluation.
 const NO_INPUT: u16 = u16::MAX;
 
@@ -325,7 +351,7 @@ fn support_mem<B: BulkView + ?Sized>(
     i: usize,
     j: usize,
 ) -> u8 {
-    use crate::ruleset::tables::{MEMORY_CONTACTS, MEMORY_FLUID};
+    use crate::ruleset::tables::{MEMORY_CONTACTS, MEMORY_FLUID, MEMORY_REDRAW};
     let k = i * g.h + j;
     let Some(idx) = support_input(g, node, hb, bulk, i, j) else {
         m.last[k] = NO_INPUT;
@@ -344,7 +370,7 @@ fn support_mem<B: BulkView + ?Sized>(
     let v = if e & DET != 0 {
         (e & !DET) as u8
     } else {
-        let redraw = idx & 1 == 1 && m.mode == MEMORY_FLUID;
+        let redraw = m.mode == MEMORY_REDRAW || (idx & 1 == 1 && m.mode == MEMORY_FLUID);
         if redraw {
             m.revisit.push(k);
         }
@@ -374,7 +400,7 @@ fn support_sweep_mem(
     mem.revisit.clear();
     let mut m = MemCtx {
         rules,
-        mode: rules.support_memory(),
+        mode: rules.support_engine_mode(),
         seed,
         update,
         last: &mut mem.last,
@@ -454,7 +480,9 @@ const SWEEP_STRIP: usize = 2 * SWEEP_BAND;
 /// strips: strips of ≥ 64 columns keep a band's nodes in the first-level cache, and run in
 /// parallel on several threads.
 fn sweep_strips(g: Geo, rules: &Rules) -> usize {
-    if g.w < SWEEP_STRIP || !rules.support_deterministic() {
+    let by_node = rules.support_deterministic()
+        || rules.support_engine_mode() == crate::ruleset::tables::MEMORY_REDRAW;
+    if g.w < SWEEP_STRIP || !by_node {
         return 0;
     }
     g.w / SWEEP_STRIP
@@ -470,6 +498,7 @@ fn sweep_level(
     rules: &Rules,
     rng: &mut Stream,
     dense: bool,
+    redraw: Option<(u64, u64)>,
     l: usize,
     lo: usize,
     hi: usize,
@@ -483,7 +512,9 @@ fn sweep_level(
     let mut c = lo + ((lo & 1) ^ p);
     while c < hi {
         let i = if c >= g.w { c - g.w } else { c };
-        let b = if dense && i >= 1 && i + 1 < g.w && j >= 1 {
+        let b = if let Some(key) = redraw {
+            support_redraw(g, node, hb, cells, rules, key, i, j)
+        } else if dense && i >= 1 && i + 1 < g.w && j >= 1 {
             support_det_inner(g, node, hb, cells, rules, i, j)
         } else {
             support_of(g, node, hb, cells, rules, rng, i, j)
@@ -511,6 +542,7 @@ fn support_sweep_strips(
     strips: usize,
     parallel: bool,
     dense: bool,
+    redraw: Option<(u64, u64)>,
 ) -> u64 {
     assert!(strips >= 1 && g.w >= SWEEP_STRIP * strips);
     // SAFETY: AtomicU8 has the size and alignment of u8, and `bulk` is borrowed exclusively
@@ -530,6 +562,9 @@ fn support_sweep_strips(
     let mut l0 = 0;
     while l0 < levels {
         let band = SWEEP_BAND.min(levels - l0);
+        let level = |rng: &mut Stream, l: usize, lo: usize, hi: usize| {
+            sweep_level(g, node, hb, cells, rules, rng, dense, redraw, l, lo, hi)
+        };
         let trapezoid = |s: usize| {
             let mut rng = stream(0, 0, 0, 0);
             let (a, b) = (bounds[s], bounds[s + 1]);
@@ -539,27 +574,14 @@ fn support_sweep_strips(
                 .map(|t| {
                     let lo = a + if left { t } else { 0 };
                     let hi = b - if right { t } else { 0 };
-                    sweep_level(g, node, hb, cells, rules, &mut rng, dense, l0 + t, lo, hi)
+                    level(&mut rng, l0 + t, lo, hi)
                 })
                 .sum::<u64>()
         };
         let triangle = |&c: &usize| {
             let mut rng = stream(0, 0, 0, 0);
             (1..band)
-                .map(|t| {
-                    sweep_level(
-                        g,
-                        node,
-                        hb,
-                        cells,
-                        rules,
-                        &mut rng,
-                        dense,
-                        l0 + t,
-                        c - t,
-                        c + t,
-                    )
-                })
+                .map(|t| level(&mut rng, l0 + t, c - t, c + t))
                 .sum::<u64>()
         };
         if parallel {
@@ -589,13 +611,17 @@ fn support_full(
     dense: bool,
     simd: Option<&mut Vec<u8>>,
 ) -> u64 {
+    // A random table without memory draws by node (`MEMORY_REDRAW`): every sweep below
+    // gives the same values then, whatever its order.
+    let redraw = (rules.support_engine_mode() == crate::ruleset::tables::MEMORY_REDRAW)
+        .then_some((seed, update));
     #[cfg(target_arch = "x86_64")]
     if let Some(rows) = simd
         && simd::available()
-        && rules.support_deterministic()
+        && (rules.support_deterministic() || redraw.is_some())
     {
         // SAFETY: the CPU has AVX-512 F, BW and VBMI.
-        return unsafe { simd::support_sweep(g, node, hb, bulk, rules, rows) };
+        return unsafe { simd::support_sweep(g, node, hb, bulk, rules, rows, redraw) };
     }
     let _ = simd;
     let strips = sweep_strips(g, rules);
@@ -603,7 +629,21 @@ fn support_full(
         // A band's strips are a few thousand nodes on a small lattice: not worth a wake-up.
         let parallel =
             rayon::current_num_threads() > 1 && strips >= 2 && g.w * g.h >= 4 * PARALLEL_MIN_NODES;
-        support_sweep_strips(g, node, hb, bulk, rules, strips, parallel, dense)
+        support_sweep_strips(g, node, hb, bulk, rules, strips, parallel, dense, redraw)
+    } else if let Some(key) = redraw {
+        let mut loose = 0;
+        for j in 0..g.h {
+            for parity in 0..2 {
+                let mut i = parity;
+                while i < g.w {
+                    let b = support_redraw(g, node, hb, &*bulk, rules, key, i, j);
+                    bulk[i * g.h + j] = b;
+                    loose += (b == B_LOOSE) as u64;
+                    i += 2;
+                }
+            }
+        }
+        loose
     } else {
         let mut srng = stream(seed, update, 0, 0);
         support_sweep(g, node, hb, bulk, rules, &mut srng)
@@ -667,7 +707,7 @@ fn support_incremental(
     }
     let mut mem = memory.map(|(seed, update)| MemCtx {
         rules,
-        mode: rules.support_memory(),
+        mode: rules.support_engine_mode(),
         seed,
         update,
         last: &mut sc.memory.last,
@@ -1602,7 +1642,9 @@ pub fn ensure_support(w: &mut World, rules: &Rules, seed: u64) -> u64 {
         periodic: w.periodic,
     };
     let n = w.node.len();
-    let memory = rules.support_memory() != crate::ruleset::tables::MEMORY_OFF;
+    // A random table without memory runs on the memory path too (`MEMORY_REDRAW`): its
+    // outcomes are drawn by node, so the incremental sweep gives the full sweep's values.
+    let memory = rules.support_engine_mode() != crate::ruleset::tables::MEMORY_OFF;
     let sc = &mut w.scratch;
     if sc.bulk.len() != n {
         sc.bulk = vec![0; n];
@@ -1610,7 +1652,7 @@ pub fn ensure_support(w: &mut World, rules: &Rules, seed: u64) -> u64 {
         w.all_dirty = true;
     }
     if memory && sc.support.memory.last.len() != n {
-        sc.support.memory = SupportMemory::new(n, rules.support_memory());
+        sc.support.memory = SupportMemory::new(n, rules.support_engine_mode());
     }
     let fresh = w.support_for == Some(w.update) && !w.all_dirty && w.dirty.is_empty();
     if fresh {
@@ -1637,7 +1679,11 @@ pub fn ensure_support(w: &mut World, rules: &Rules, seed: u64) -> u64 {
         );
         w.dirty = dirty;
         w.dirty.clear();
-    } else if memory {
+    } else if memory
+        && (w.active_region || rules.support_engine_mode() != crate::ruleset::tables::MEMORY_REDRAW)
+    {
+        // (With active-region updating, the memory path's sweep also lists the nodes with
+        // a random outcome, which the next update's incremental sweep revisits.)
         w.loose = support_sweep_mem(
             g,
             &w.node,
@@ -1974,9 +2020,10 @@ pub fn support_now(w: &World, rules: &Rules, seed: u64) -> (Vec<u8>, u64) {
         periodic: w.periodic,
     };
     let n = w.node.len();
-    if rules.support_memory() != crate::ruleset::tables::MEMORY_OFF {
-        // The values depend on the memory: the world's own when current, else a sweep from
-        // a copy of it (what the next update's support computation gives).
+    if rules.support_engine_mode() != crate::ruleset::tables::MEMORY_OFF {
+        // The values depend on the memory (or, without memory, on draws by node): the
+        // world's own when current, else a sweep from a copy of it (what the next update's
+        // support computation gives).
         let sc = &w.scratch;
         let have = sc.bulk.len() == n;
         if have && w.support_for == Some(w.update) && !w.all_dirty && w.dirty.is_empty() {
@@ -1986,7 +2033,7 @@ pub fn support_now(w: &World, rules: &Rules, seed: u64) -> (Vec<u8>, u64) {
         let mut mem = if have && sc.support.memory.last.len() == n {
             sc.support.memory.clone()
         } else {
-            SupportMemory::new(n, rules.support_memory())
+            SupportMemory::new(n, rules.support_engine_mode())
         };
         let loose = support_sweep_mem(
             g, &w.node, &w.hb, &mut bulk, &mut mem, rules, seed, w.update,

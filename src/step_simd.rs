@@ -329,6 +329,9 @@ pub(super) unsafe fn node_column(
 /// Rows per band of the transposes.
 const TRANSPOSE_ROWS: usize = 32;
 
+/// Value of a random support entry in the vector sweep's tables (real values are 0..=2).
+const RANDOM_LANE: u8 = 0x80;
+
 /// `pre` bits of a node: solid, fluid flag, holds rest particles (and is no geometry).
 const PRE_SOLID: u8 = 1;
 const PRE_FLUID: u8 = 2;
@@ -358,6 +361,7 @@ pub(super) unsafe fn support_sweep(
     bulk: &mut [u8],
     rules: &Rules,
     rows: &mut Vec<u8>,
+    redraw: Option<(u64, u64)>,
 ) -> u64 {
     let (w, h) = (g.w, g.h);
     let half = [w.div_ceil(2), w / 2];
@@ -387,9 +391,19 @@ pub(super) unsafe fn support_sweep(
         }
     }
     // Support values by sub-table (the lower-left class picks one of 8 tables of 128).
+    // A random entry (`redraw`: a random table without memory, drawn by node) reads as
+    // RANDOM_LANE and is resolved lane by lane below, before the row's values are used.
     let mut tab = [[0u8; 128]; 8];
     for (x, &e) in rules.support.entries.iter().enumerate().take(1024) {
-        tab[x >> 7][x & 127] = (e & 0xff) as u8;
+        tab[x >> 7][x & 127] = if e & DET != 0 {
+            (e & 0xff) as u8
+        } else {
+            assert!(
+                redraw.is_some(),
+                "a random support table needs its draw key"
+            );
+            RANDOM_LANE
+        };
     }
     let t: Vec<(__m512i, __m512i)> = tab
         .iter()
@@ -447,9 +461,36 @@ pub(super) unsafe fn support_sweep(
                     let sel = _mm512_cmpeq_epi8_mask(sw, set(c as u8));
                     v = _mm512_mask_mov_epi8(v, sel, _mm512_permutex2var_epi8(a, low, b));
                 }
+                let holds = _mm512_test_epi8_mask(own, set(PRE_HOLDS)) & k;
+                let random = _mm512_cmpeq_epi8_mask(v, set(RANDOM_LANE)) & holds;
+                if random != 0
+                    && let Some((seed, update)) = redraw
+                {
+                    // The scalar draw of each such node (a hash of seed, update and node,
+                    // as `support_mem` makes it), from its support input.
+                    let (mut va, mut la, mut sa) = ([0u8; 64], [0u8; 64], [0u8; 64]);
+                    unsafe {
+                        _mm512_storeu_si512(va.as_mut_ptr() as *mut _, v);
+                        _mm512_storeu_si512(la.as_mut_ptr() as *mut _, low);
+                        _mm512_storeu_si512(sa.as_mut_ptr() as *mut _, sw);
+                    }
+                    let mut bits = random;
+                    while bits != 0 {
+                        let l = bits.trailing_zeros() as usize;
+                        bits &= bits - 1;
+                        let x = (sa[l] as usize) << 7 | la[l] as usize;
+                        let i = 2 * (m + l) + p;
+                        let kk = i * h + (r - 1);
+                        va[l] = rules.pick_with(
+                            &rules.support,
+                            x,
+                            super::memory_draw(seed, update, kk),
+                        ) as u8;
+                    }
+                    v = unsafe { _mm512_loadu_si512(va.as_ptr() as *const _) };
+                }
                 let zero = _mm512_cmpeq_epi8_mask(v, _mm512_setzero_si512());
                 v = _mm512_mask_mov_epi8(v, zero, set(super::B_LOOSE));
-                let holds = _mm512_test_epi8_mask(own, set(PRE_HOLDS)) & k;
                 let v = _mm512_maskz_mov_epi8(holds, v);
                 loose += (_mm512_cmpeq_epi8_mask(v, set(super::B_LOOSE)) & k).count_ones() as u64;
                 let cell = _mm512_or_si512(

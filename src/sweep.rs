@@ -23,7 +23,7 @@
 //! `{"gmlg_sweep":1,"sweep_id":"…","master_seed":1,"gmlg_version":"0.1.0","rules_hash":"…","tasks":8}`;
 //! every further line one task, numbered 0, 1, 2, … in order:
 //! `{"kind":"pile","task":0,"run":0,"seed":…,"size":20,"p_mu":0.34,"p_k":0.5,"p_g":0.1,"grains":2000,"warmup":"auto","max_updates_per_grain":100000}`
-//! or `{"kind":"silo","task":0,"run":0,"seed":…,"width":40,"p_mu":0.5,"p_k":0.5,"p_g":0.1,"grains":3000,"interval":10,"sample_every":10}`.
+//! or `{"kind":"silo","task":0,"run":0,"seed":…,"width":40,"p_mu":0.5,"p_k":0.5,"p_g":0.1,"grains":3000,"interval":10,"sample_every":10}` (plus `"extra_rows":N` when the silo has rows above its default box).
 //! Unknown fields, missing fields, out-of-range values, a wrong numbering or a task count that
 //! disagrees with the header are reported as `DIR/manifest.jsonl:LINE: message`.
 //!
@@ -179,6 +179,14 @@ pub struct SiloTask {
     pub grains: u64,
     pub interval: u64,
     pub sample_every: u64,
+    /// Rows above the default silo box (`gmlg silo --extra-rows`): steady filling. Absent
+    /// (0) in manifests of earlier versions.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub extra_rows: usize,
+}
+
+fn is_zero(x: &usize) -> bool {
+    *x == 0
 }
 
 /// A task line of the manifest.
@@ -245,6 +253,10 @@ impl Task {
     pub fn describe(&self) -> String {
         match self {
             Task::Pile(t) => format!("pile L={} p_mu={} run {}", t.size, t.p_mu, t.run),
+            Task::Silo(t) if t.extra_rows > 0 => format!(
+                "silo W={} p_mu={} run {} ({} extra rows)",
+                t.width, t.p_mu, t.run, t.extra_rows
+            ),
             Task::Silo(t) => format!("silo W={} p_mu={} run {}", t.width, t.p_mu, t.run),
         }
     }
@@ -311,6 +323,7 @@ impl Task {
                 let mut c = SiloConfig::new(t.width, t.grains, t.seed);
                 c.interval = t.interval;
                 c.sample_every = t.sample_every;
+                c.extra_rows = t.extra_rows;
                 Some(c)
             }
             Task::Pile(_) => None,
@@ -335,6 +348,8 @@ pub struct PlanSpec {
     pub max_updates_per_grain: u64,
     pub interval: u64,
     pub sample_every: u64,
+    /// Silo: rows above the default box (steady filling).
+    pub extra_rows: usize,
     pub rules_dir: Option<PathBuf>,
 }
 
@@ -354,6 +369,7 @@ impl PlanSpec {
             max_updates_per_grain: 100_000,
             interval: 10,
             sample_every: 10,
+            extra_rows: 0,
             rules_dir: None,
         }
     }
@@ -420,6 +436,7 @@ pub fn plan_tasks(spec: &PlanSpec) -> Result<(Header, Vec<Task>), SweepError> {
                         grains: spec.grains,
                         interval: spec.interval,
                         sample_every: spec.sample_every,
+                        extra_rows: spec.extra_rows,
                     }),
                 };
                 let seed = splitmix(spec.master_seed ^ hash64(t.identity().as_bytes()));
@@ -1178,7 +1195,9 @@ impl Sweep {
                         x.warmup == y.warmup && x.max_updates_per_grain == y.max_updates_per_grain
                     }
                     (Task::Silo(x), Task::Silo(y)) => {
-                        x.interval == y.interval && x.sample_every == y.sample_every
+                        x.interval == y.interval
+                            && x.sample_every == y.sample_every
+                            && x.extra_rows == y.extra_rows
                     }
                     _ => false,
                 }

@@ -107,6 +107,9 @@ pub(crate) struct SweepPlanArgs {
     /// Silo: grains between slope measurements.
     #[arg(long, default_value_t = 10)]
     sample_every: u64,
+    /// Silo: rows above the default box (see `gmlg silo --extra-rows`), for steady filling.
+    #[arg(long, default_value_t = 0)]
+    extra_rows: usize,
     /// Rule directory (default: the built-in rules).
     #[arg(long)]
     rules: Option<PathBuf>,
@@ -136,6 +139,9 @@ pub(crate) fn run(c: SweepCmd) -> Result<()> {
                     if !a.width.is_empty() {
                         usage("--width is for --kind silo; a pile sweep takes --sizes");
                     }
+                    if a.extra_rows != 0 {
+                        usage("--extra-rows is for --kind silo");
+                    }
                     a.sizes
                 }
                 Kind::Silo => {
@@ -158,6 +164,7 @@ pub(crate) fn run(c: SweepCmd) -> Result<()> {
                 max_updates_per_grain: a.max_updates_per_grain,
                 interval: a.interval,
                 sample_every: a.sample_every,
+                extra_rows: a.extra_rows,
                 rules_dir: a.rules,
             };
             let s = plan(&spec, &a.out).unwrap_or_else(|e| sweep_fail(e));

@@ -263,7 +263,27 @@ fn tables_footprint_is_pinned() {
 /// closed (a settling pile with bulk) and periodic.
 #[test]
 fn parallel_support_sweep_gives_the_serial_result() {
-    let r = rules(0.5, 0.5, 0.2);
+    // The built-in support has a random case (round 11); rounds 2–9's support is certain.
+    let dir = std::env::temp_dir().join(format!("gmlg-engine-det-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for e in std::fs::read_dir("rules").unwrap().flatten() {
+        std::fs::copy(e.path(), dir.join(e.file_name())).unwrap();
+    }
+    std::fs::copy(
+        "docs/calib9/round9-support.rules",
+        dir.join("support.rules"),
+    )
+    .unwrap();
+    let r = Rules::from_dir(
+        &dir,
+        Params {
+            p_k: 0.5,
+            p_mu: 0.5,
+            p_g: 0.2,
+        },
+    )
+    .unwrap();
+    std::fs::remove_dir_all(&dir).unwrap();
     assert!(
         r.support_deterministic(),
         "the parallel sweep needs a certain support table"

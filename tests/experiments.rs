@@ -160,6 +160,34 @@ fn a_pile_grows_to_a_surface_slope_of_at_least_30_degrees() {
 }
 
 #[test]
+fn the_robust_flank_angle_reads_a_lattice_line_behind_a_filling_front() {
+    use gmlg::pile::{flank_angle, flank_angle_robust};
+    // A 30° flank (half a row per column) whose lower third is covered by a fresh layer one
+    // row thick, ending in a step (the front of steady filling), and a grain resting on the
+    // surface near the summit: least squares reads it low, the median of pairwise slopes on
+    // the line.
+    let mut prof: Vec<f64> = (0..36).map(|k| 40.0 - 0.5 * k as f64).collect();
+    for h in &mut prof[24..] {
+        *h += 1.0;
+    }
+    prof[3] += 1.0;
+    let ls = flank_angle(&prof, 3, 1.0).unwrap();
+    let ts = flank_angle_robust(&prof, 1.0).unwrap();
+    assert!((ts - 30.0).abs() < 1e-9, "Theil–Sen {ts}");
+    assert!(ls < 29.5, "least squares reads low: {ls}");
+    // A clean line: both read it; a summit a few columns in: the flank below it.
+    let plain: Vec<f64> = (0..20).map(|k| 20.0 - 0.5 * k as f64).collect();
+    assert!((flank_angle_robust(&plain, 1.0).unwrap() - 30.0).abs() < 1e-9);
+    let mut crater = plain.clone();
+    crater[..3].copy_from_slice(&[15.0, 17.0, 19.5]);
+    crater[3] = 21.0;
+    let c = flank_angle_robust(&crater, 1.0).unwrap();
+    assert!((c - 30.0).abs() < 1.0, "the flank below the summit: {c}");
+    // Too few columns: none.
+    assert_eq!(flank_angle_robust(&[3.0, 2.0], 1.0), None);
+}
+
+#[test]
 fn the_flank_angle_reads_the_slope_below_the_summit() {
     use gmlg::pile::{flank_angle, slope_angle};
     // A 30° flank (half a row per column, heights in rows; columns √3/2 apart) from column 4

@@ -127,6 +127,12 @@ fn v1_judgement_reads_each_criterion() {
     let low = [(0.1, 29.0, 1.0), (0.5, 40.0, 2.0), (0.9, 50.0, 3.0)];
     let j = V1Judgement::of(&low);
     assert!(!j.above && j.rising && j.widening);
+    // "Never below 30°" is judged as printed, to 0.1°: 29.99° (a surface on the 30° line
+    // while it is poured) is 30.0°; 29.9° is below.
+    let line = [(0.1, 29.994, 0.0), (0.5, 40.0, 2.0), (0.9, 50.0, 3.0)];
+    assert!(V1Judgement::of(&line).above);
+    let under = [(0.1, 29.9, 0.0), (0.5, 40.0, 2.0), (0.9, 50.0, 3.0)];
+    assert!(!V1Judgement::of(&under).above);
     // A dip of up to 1° is noise; more is not rising.
     let dip = [(0.1, 31.0, 1.0), (0.5, 30.5, 2.0), (0.9, 50.0, 3.0)];
     assert!(V1Judgement::of(&dip).rising);
@@ -135,6 +141,24 @@ fn v1_judgement_reads_each_criterion() {
     let narrow = [(0.1, 31.0, 2.0), (0.5, 40.0, 3.0), (0.9, 50.0, 1.0)];
     let j = V1Judgement::of(&narrow);
     assert!(j.above && j.rising && !j.widening);
+    // A gap that peaks in the middle and collapses at high friction is no widening, even
+    // when its last value is above its first (round 10's rules in steady filling).
+    let collapse = [
+        (0.1, 30.0, 0.0),
+        (0.5, 49.8, 2.9),
+        (0.7, 56.1, 0.4),
+        (0.9, 58.0, 0.3),
+    ];
+    assert!(!V1Judgement::of(&collapse).widening);
+    // Noise of up to 1° between neighbours is allowed (the full reproduction of round 11).
+    let noisy = [
+        (0.1, 30.2, -0.1),
+        (0.3, 38.3, 1.3),
+        (0.5, 40.3, 1.8),
+        (0.7, 43.3, 1.4),
+        (0.9, 47.0, 2.0),
+    ];
+    assert!(V1Judgement::of(&noisy).all());
 }
 
 #[test]
@@ -182,4 +206,17 @@ fn the_drift_note_names_the_silos_still_steepening() {
         "{n}"
     );
     assert!(!n.contains("0.1"), "{n}");
+}
+
+#[test]
+fn v5_is_reproduced_only_where_the_stretched_exponential_fits() {
+    use gmlg::reproduce::v5_verdict;
+    // The paper's c = 2.0 ± 0.2 from a fit that holds.
+    assert_eq!(v5_verdict(2.1, 0.1, 1.2), "reproduced");
+    // The same c from a fit that does not describe the data (the round-11 lead W5 gave
+    // c = 2.69 ± 0.18 at χ²/dof 123): no more than partly.
+    assert_eq!(v5_verdict(2.69, 0.18, 122.6), "partly");
+    // A good fit with another c, and neither.
+    assert_eq!(v5_verdict(3.25, 0.1, 2.0), "partly");
+    assert_eq!(v5_verdict(3.25, 0.1, 50.0), "not");
 }

@@ -442,11 +442,21 @@ fn bond_table_matches_model() {
 
 /// The support criteria as `rules/support.rules` states them (a calibrated choice, see
 /// docs/CALIBRATION.md): pocket (both lower diagonals firm) → bulk; undisturbed, both lower
-/// diagonals in contact (firm or fluidized bulk) → bulk (round 10); undisturbed, resting on a
-/// strong node below, one firm diagonal and no bulk on the other → perched; else loose.
+/// diagonals in contact (firm or fluidized bulk) → bulk (round 10), with 1 − p_mu² when one
+/// of them is fluidized, else loose (round 11); undisturbed, resting on a strong node below,
+/// one firm diagonal and no bulk on the other → perched; else loose. A fluidized flag
+/// persists with 1 − p_g(1 − p_mu²) per update (round 11).
+/// The probability of bulk as a function of p_mu, for a support case that draws one.
+type BulkAt = fn(f64) -> f64;
+
 #[test]
 fn support_table_matches_model() {
     let set = gmlg::builtin::tables();
+    for x in POINTS {
+        let want = 1.0 - x[2] * (1.0 - x[1] * x[1]);
+        let got = set.exprs[set.persist as usize].eval(x);
+        assert!((got - want).abs() < 1e-12, "persist at {x:?}: {got}");
+    }
     let mut checked = 0;
     for i in 0..SUPPORT_INPUTS {
         let Some((fluid, se, s, sw)) = support_from_index(i) else {
@@ -457,26 +467,41 @@ fn support_table_matches_model() {
         let firm = |c: u8| matches!(name(c), "solid" | "bulk" | "perched");
         let strong = |c: u8| matches!(name(c), "solid" | "bulk");
         let contact = |c: u8| firm(c) || matches!(name(c), "fbulk" | "fperched");
-        let want = if firm(se) && firm(sw) || !fluid && contact(se) && contact(sw) {
-            1
+        // The outcome (1 bulk, 2 perched, 0 loose) and, for the fluidized pocket, the
+        // probability of bulk at p_mu.
+        let (want, p_bulk): (u32, Option<BulkAt>) = if firm(se) && firm(sw) {
+            (1, None)
+        } else if !fluid && contact(se) && contact(sw) {
+            (1, Some(|mu| 1.0 - mu * mu))
         } else if !fluid
             && strong(s)
             && (firm(se) && name(sw) == "none" || firm(sw) && name(se) == "none")
         {
-            2
+            (2, None)
         } else {
-            0
+            (0, None)
         };
-        let d = table_dist(set, &set.support, i, POINTS[0]).expect("entry");
-        assert_eq!(d.len(), 1, "support input {i:#b} is probabilistic");
-        assert_eq!(
-            *d.keys().next().unwrap(),
-            want,
+        let what = format!(
             "support fluid={fluid} SE={} S={} SW={}",
             name(se),
             name(s),
             name(sw)
         );
+        for x in POINTS {
+            let d = table_dist(set, &set.support, i, x).expect("entry");
+            match p_bulk {
+                None => {
+                    assert_eq!(d.len(), 1, "{what} is probabilistic at {x:?}: {d:?}");
+                    assert_eq!(*d.keys().next().unwrap(), want, "{what}");
+                }
+                Some(f) => {
+                    let b = d.get(&1).copied().unwrap_or(0.0);
+                    let l = d.get(&0).copied().unwrap_or(0.0);
+                    assert!((b - f(x[1])).abs() < 1e-12, "{what} at {x:?}: {d:?}");
+                    assert!((b + l - 1.0).abs() < 1e-12, "{what} at {x:?}: {d:?}");
+                }
+            }
+        }
         checked += 1;
     }
     assert_eq!(checked, 2 * 6 * 6 * 6);

@@ -92,10 +92,14 @@ fn with_round8_wall(dir: PathBuf) -> PathBuf {
     dir
 }
 
-/// Without `memory`, runs are bit-identical to the engine before the lever: the hashes of
-/// `grains.csv` below were made with the main-branch binary of 2026-12-13 (commit 0219f13)
-/// for the built-in rules of then (round 8's: round 9's support file and the wall case of then)
-/// and for round 7's random-support V7hg, with active-region and full updates.
+/// Without `memory`, runs are bit-identical to the engine before the lever: the hash of
+/// `grains.csv` below for the built-in rules of then (round 8's: round 9's support file and
+/// the wall case of then) was made with the main-branch binary of 2026-12-13 (commit
+/// 0219f13). Round 7's random-support V7hg (no memory) changed once, in round 11, when a
+/// random support outcome without memory began to be drawn from a number hashed by node
+/// (`MEMORY_REDRAW`, so that it can be updated incrementally) instead of from the update's
+/// stream in sweep order: its hash is pinned anew, the same with active-region and full
+/// updates.
 #[test]
 fn without_memory_runs_are_unchanged() {
     let v7hg = with_round8_wall(rule_dir(
@@ -128,8 +132,8 @@ fn without_memory_runs_are_unchanged() {
             vec!["--rules", round8.to_str().unwrap()],
             "163672f4276c2916",
         ),
-        (vec!["--rules", v], "fc3f38feffdcca1c"),
-        (vec!["--rules", v, "--full-updates"], "fc3f38feffdcca1c"),
+        (vec!["--rules", v], "bf7f919d9ad0046a"),
+        (vec!["--rules", v, "--full-updates"], "bf7f919d9ad0046a"),
     ] {
         let o = out.join("run");
         let mut args: Vec<&str> = base.to_vec();
@@ -143,7 +147,7 @@ fn without_memory_runs_are_unchanged() {
     let r = |dir: Option<&Path>| Rules::load(dir, Params::default()).unwrap();
     let det = rule_dir(
         "det-memory",
-        &default_support().replacen("\ncase ", "\nmemory\n\ncase ", 1),
+        &round9_support().replacen("\ncase ", "\nmemory\n\ncase ", 1),
     );
     assert_eq!(r(Some(&det)).support_memory(), 0);
     assert_eq!(r(Some(&v7hg)).support_memory(), 0);
@@ -152,8 +156,9 @@ fn without_memory_runs_are_unchanged() {
         let g: Vec<_> = (0..120).map(|_| p.drop_grain(rules).unwrap()).collect();
         (g, p.world.state_hash())
     };
-    assert_eq!(drop(&r(None)), drop(&r(Some(&det))));
-    for d in [v7hg, det, out] {
+    let plain = rule_dir("det-plain", &round9_support());
+    assert_eq!(drop(&r(Some(&plain))), drop(&r(Some(&det))));
+    for d in [v7hg, det, plain, out] {
         let _ = std::fs::remove_dir_all(d);
     }
 }
@@ -388,5 +393,96 @@ fn rules_check_accepts_memory_and_refuses_a_malformed_line() {
     );
     for d in [ok, inputs, bad, bad2] {
         let _ = std::fs::remove_dir_all(d);
+    }
+}
+
+/// The built-in rules have a random support case without memory (round 11: the fluidized
+/// pocket holds with 1 - p_mu^2 in each update). Such a table runs as `MEMORY_REDRAW`: each
+/// random outcome is drawn anew in every update from a number hashed from (seed, update,
+/// node), so the incremental support (active region) gives the full sweep's values, on any
+/// number of threads, and nothing is remembered (checkpoints and recordings need no support
+/// values).
+#[test]
+fn a_random_support_without_memory_redraws_by_node() {
+    use gmlg::ruleset::tables::{MEMORY_OFF, MEMORY_REDRAW};
+    let rules = Rules::builtin(Params {
+        p_mu: 0.5,
+        ..Params::default()
+    })
+    .unwrap();
+    assert!(!rules.support_deterministic());
+    assert_eq!(rules.support_memory(), MEMORY_OFF, "nothing to remember");
+    assert_eq!(rules.support_engine_mode(), MEMORY_REDRAW);
+    let run = |full: bool, threads: usize| {
+        let mut cfg = PileConfig::new(16, 3);
+        cfg.full_updates = full;
+        let mut p = Pile::new(cfg).unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let g: Vec<_> = pool.install(|| (0..400).map(|_| p.drop_grain(&rules).unwrap()).collect());
+        // The support of the next update, recomputed from the state alone, is the world's.
+        let (bulk, _) = gmlg::step::support_now(&p.world, &rules, 3);
+        let fresh = p.world.clone();
+        let mut again = World::new(fresh.width, fresh.height, false).unwrap();
+        again.node = fresh.node.clone();
+        again.hb = fresh.hb.clone();
+        again.update = fresh.update;
+        again.invalidate();
+        assert_eq!(bulk, gmlg::step::support_now(&again, &rules, 3).0);
+        (g, p.world.state_hash())
+    };
+    let a = run(false, 1);
+    assert!(
+        a.0.iter().any(|g| g.lifetime > 20),
+        "avalanches disturb the pile, so random outcomes are drawn"
+    );
+    assert_eq!(a, run(true, 1), "active region = full updates");
+    assert_eq!(a, run(false, 2), "1 thread = 2 threads");
+}
+
+/// The full sweeps of a random table without memory (`MEMORY_REDRAW`) — the AVX-512 sweep,
+/// the column strips (1 and 2 threads), the serial sweep of a narrow box — draw each random
+/// outcome from the node's number, so a settling closed box runs exactly as with the
+/// incremental memory path (active region).
+#[test]
+fn full_sweeps_of_a_redraw_table_give_the_memory_paths_values() {
+    let rules = Rules::builtin(Params {
+        p_mu: 0.5,
+        p_g: 0.1,
+        ..Params::default()
+    })
+    .unwrap();
+    for width in [300, 40] {
+        let mut hashes = Vec::new();
+        for (active, simd, threads) in [
+            (true, false, 1),
+            (false, true, 1),
+            (false, false, 1),
+            (false, true, 2),
+            (false, false, 2),
+        ] {
+            let mut w = World::closed_box(width, 50).unwrap();
+            w.fill_random(0.3, 0.2, 11).unwrap();
+            w.active_region = active;
+            w.simd = simd;
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let mut loose = 0;
+            pool.install(|| {
+                for _ in 0..40 {
+                    loose += gmlg::step(&mut w, &rules, 5).loose;
+                }
+            });
+            assert!(loose > 0, "disturbed nodes: random outcomes were drawn");
+            hashes.push(((active, simd, threads), w.state_hash()));
+        }
+        assert!(
+            hashes.windows(2).all(|h| h[0].1 == h[1].1),
+            "width {width}: {hashes:?}"
+        );
     }
 }

@@ -474,10 +474,23 @@ fn a_silo_sweep_runs_and_merges() {
         "150",
         "--sample-every",
         "5",
+        "--extra-rows",
+        "6",
         "--out",
         s(&d),
     ]);
+    // The rows above the box (steady filling) are part of each task and of its silo.
+    let man = std::fs::read_to_string(d.join("manifest.jsonl")).unwrap();
+    assert!(
+        man.lines().nth(1).unwrap().contains("\"extra_rows\":6"),
+        "{man}"
+    );
     ok(&["sweep", "local", s(&d), "--jobs", "2", "--quiet"]);
+    let a: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("tasks/0000/angle.json")).unwrap())
+            .unwrap();
+    let bare = gmlg::silo::SiloConfig::new(10, 150, 1).height() as u64;
+    assert_eq!(a["height"].as_u64(), Some(bare + 6), "{a}");
     ok(&["sweep", "merge", s(&d)]);
     let ang = std::fs::read_to_string(d.join("merged/silo/W10_pmu0.5/angles.csv")).unwrap();
     assert_eq!(ang.lines().count(), 3, "{ang}");
@@ -491,26 +504,22 @@ fn a_silo_sweep_runs_and_merges() {
     }
     let slope = std::fs::read_to_string(d.join("merged/silo/W10_pmu0.5/slope.csv")).unwrap();
     assert!(slope.starts_with("task,run,seed,grain,update,angle_deg\n0,0,"));
-    let e = fails(
-        &[
-            "sweep",
-            "plan",
-            "--kind",
-            "silo",
-            "--sizes",
-            "10",
-            "--pmu",
-            "0.5",
-            "--runs",
-            "1",
-            "--grains",
-            "5",
-            "--out",
-            s(&d.join("x")),
-        ],
-        2,
-    );
-    assert!(e.contains("--width"), "{e}");
+    // A silo sweep takes --width, and rows above the box belong to silos only.
+    let xd = d.join("x");
+    let x = s(&xd);
+    let plan_args = [
+        "sweep", "plan", "--pmu", "0.5", "--runs", "1", "--grains", "5", "--out", x,
+    ];
+    for (extra, want) in [
+        (&["--kind", "silo", "--sizes", "10"][..], "--width"),
+        (
+            &["--sizes", "10", "--extra-rows", "6"][..],
+            "--extra-rows is for --kind silo",
+        ),
+    ] {
+        let e = fails(&[&plan_args[..], extra].concat(), 2);
+        assert!(e.contains(want), "{extra:?}: {e}");
+    }
     let _ = std::fs::remove_dir_all(d.parent().unwrap());
 }
 

@@ -28,6 +28,12 @@ pub const MEMORY_INPUTS: u8 = 2;
 /// flag is left out); every outcome, random or not, is read from the table with that
 /// number. A contact that held through a disturbance is as strong afterwards.
 pub const MEMORY_CONTACTS: u8 = 3;
+/// The engine's mode for a random support table *without* memory (not a rule-file mode): every
+/// random outcome is drawn anew in every update, as with memory off, from a counter-based
+/// number (a hash of seed, update and node), so the incremental support can revisit just
+/// the nodes with a random entry and give exactly the full sweep's values. Nothing is
+/// remembered: the bulk values are a function of the state, the seed and the update.
+pub const MEMORY_REDRAW: u8 = 4;
 
 /// One family's table. Node families: `n_ctx × 64 × 128` entries, index
 /// `(ctx * 64 + hb) * 128 + node`; bond: 48; support: 128.
