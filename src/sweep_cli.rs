@@ -107,7 +107,8 @@ pub(crate) struct SweepPlanArgs {
     /// Silo: grains between slope measurements.
     #[arg(long, default_value_t = 10)]
     sample_every: u64,
-    /// Silo: rows above the default box (see `gmlg silo --extra-rows`), for steady filling.
+    /// Silo: rows above the default box, for steady filling (see `gmlg silo --extra-rows`; V1's
+    /// protocol is `--width 40 --grains 12000 --extra-rows 80`). 0: the bare box.
     #[arg(long, default_value_t = 0)]
     extra_rows: usize,
     /// Rule directory (default: the built-in rules).
