@@ -263,7 +263,7 @@ spread (mean pre-avalanche slope minus mean slope) growing with p_mu the same wa
 droplet ≥ 5% of the mean pile mass, CV of the outflow per grain ≥ 2, at least 3 such large droplets with intervals of CV < 1 (judge it with `--grains 10000`: the L = 48 events come every ~2 000 grains). G4 (V1, as `gmlg reproduce` judges it): the closed silo filled next to its left wall in steady filling, mean angle of repose ≥ 30° at every p_mu (as printed, to 0.1°), rising (within 1°), and the gap to marginal stability growing with p_mu (within 1° from one p_mu to the next) and larger at p_mu 0.9 than at 0.1 (at the last `--silo-pmu` value than at the first). Its `drift` column is how much the slope still rose between the first and last third of a silo's measured samples: above 2° the detail notes a filling transient (not part of the verdict). Angles are slopes of the surface's flank, from its highest column to the far side: least squares for the half-piles (measured at rest), the Theil–Sen median of pairwise slopes for the silo (measured while it is poured, with a filling front on its surface)."
 )]
 struct GatesArgs {
-    /// A small run (L = 24, p_mu 0.2/0.5/0.8, warm-up to stationarity then 1500 grains; one silo run per p_mu for G4): half a minute; G3 is not judged.
+    /// A small run (L = 24, p_mu 0.2/0.5/0.8, warm-up to stationarity then 1500 grains; one silo run per p_mu for G4): ~10 s; G3 is not judged.
     #[arg(long)]
     quick: bool,
     /// Sizes L (comma-separated); default 24,48 (quick: 24).
@@ -301,7 +301,7 @@ struct GatesArgs {
     #[arg(long, default_value_t = gmlg::reproduce::SILO_FULL.1)]
     silo_grains: u64,
     /// G4's friction values, comma-separated, rising (default V1's 0.1,0.3,0.5,0.7,0.9; the
-    /// widening gap compares the last with the first).
+    /// gap must grow from each value to the next, within 1°, and end above where it began).
     #[arg(long, value_delimiter = ',')]
     silo_pmu: Option<Vec<f64>>,
     /// Rows added above the box of G4's silo (see `gmlg silo --extra-rows`), so that the

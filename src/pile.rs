@@ -325,18 +325,23 @@ pub fn surface_profile(w: &World, first: usize, last: usize) -> Vec<f64> {
         .collect()
 }
 
-/// Least-squares slope angle (degrees, positive when the surface falls away from the wall on
-/// the left) of a profile over columns whose height is above `min_height`.
-pub fn slope_angle(profile: &[f64], first_col: usize, min_height: f64) -> Option<f64> {
+/// The (x, height) points of a profile's columns whose height is above `min_height` (column
+/// `first_col + k` at x = its index times √3/2); `None` when fewer than three are, too few
+/// for a line.
+fn column_points(profile: &[f64], first_col: usize, min_height: f64) -> Option<Vec<(f64, f64)>> {
     let pts: Vec<(f64, f64)> = profile
         .iter()
         .enumerate()
         .filter(|(_, h)| **h > min_height)
         .map(|(k, h)| ((first_col + k) as f64 * 3f64.sqrt() / 2.0, *h))
         .collect();
-    if pts.len() < 3 {
-        return None;
-    }
+    (pts.len() >= 3).then_some(pts)
+}
+
+/// Least-squares slope angle (degrees, positive when the surface falls away from the wall on
+/// the left) of a profile over columns whose height is above `min_height`.
+pub fn slope_angle(profile: &[f64], first_col: usize, min_height: f64) -> Option<f64> {
+    let pts = column_points(profile, first_col, min_height)?;
     let n = pts.len() as f64;
     let mx = pts.iter().map(|p| p.0).sum::<f64>() / n;
     let my = pts.iter().map(|p| p.1).sum::<f64>() / n;
@@ -378,15 +383,8 @@ pub fn flank_angle(profile: &[f64], first_col: usize, min_height: f64) -> Option
 /// reads 30.0°.
 pub fn flank_angle_robust(profile: &[f64], min_height: f64) -> Option<f64> {
     let top = summit(profile)?;
-    let pts: Vec<(f64, f64)> = profile[top..]
-        .iter()
-        .enumerate()
-        .filter(|(_, h)| **h > min_height)
-        .map(|(k, h)| (k as f64 * 3f64.sqrt() / 2.0, *h))
-        .collect();
-    if pts.len() < 3 {
-        return None;
-    }
+    // (Pairwise slopes do not depend on where the columns start.)
+    let pts = column_points(&profile[top..], 0, min_height)?;
     let mut slopes = Vec::with_capacity(pts.len() * (pts.len() - 1) / 2);
     for (a, p) in pts.iter().enumerate() {
         for q in &pts[a + 1..] {

@@ -227,7 +227,10 @@ fn support_input<B: BulkView + ?Sized>(
     Some(support_index(n & FLUID != 0, class(2), class(3), class(4)))
 }
 
-/// Support value of node (i, j) from its own state and its lower neighbours' values.
+/// Support value of node (i, j) from its own state and its lower neighbours' values. A
+/// random outcome is drawn from `rng`, or, for a random table without memory
+/// (`MEMORY_REDRAW`, `redraw` = (seed, update)), with the node's number for this update
+/// (`memory_draw`), as `support_mem` draws it.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn support_of<B: BulkView + ?Sized>(
@@ -237,41 +240,22 @@ fn support_of<B: BulkView + ?Sized>(
     bulk: &B,
     rules: &Rules,
     rng: &mut Stream,
+    redraw: Option<(u64, u64)>,
     i: usize,
     j: usize,
 ) -> u8 {
-    match support_input(g, node, hb, bulk, i, j) {
-        None => B_NONE,
-        Some(idx) => match rules.pick(&rules.support, idx, rng) as u8 {
-            0 => B_LOOSE,
-            b => b,
-        },
-    }
-}
-
-/// [`support_of`] for a random table without memory (`MEMORY_REDRAW`): a random outcome is
-/// drawn with the node's number for this update (`memory_draw`), as `support_mem` draws it.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn support_redraw<B: BulkView + ?Sized>(
-    g: Geo,
-    node: &[u8],
-    hb: &[u8],
-    bulk: &B,
-    rules: &Rules,
-    key: (u64, u64),
-    i: usize,
-    j: usize,
-) -> u8 {
-    match support_input(g, node, hb, bulk, i, j) {
-        None => B_NONE,
-        Some(idx) => {
-            let r = memory_draw(key.0, key.1, i * g.h + j);
-            match rules.pick_with(&rules.support, idx, r) as u8 {
-                0 => B_LOOSE,
-                b => b,
-            }
+    let Some(idx) = support_input(g, node, hb, bulk, i, j) else {
+        return B_NONE;
+    };
+    let v = match redraw {
+        Some((seed, update)) if !Rules::is_det(&rules.support, idx) => {
+            rules.pick_with(&rules.support, idx, memory_draw(seed, update, i * g.h + j))
         }
+        _ => rules.pick(&rules.support, idx, rng),
+    };
+    match v as u8 {
+        0 => B_LOOSE,
+        b => b,
     }
 }
 
@@ -455,13 +439,14 @@ fn support_sweep(
     bulk: &mut [u8],
     rules: &Rules,
     rng: &mut Stream,
+    redraw: Option<(u64, u64)>,
 ) -> u64 {
     let mut loose = 0;
     for j in 0..g.h {
         for parity in 0..2 {
             let mut i = parity;
             while i < g.w {
-                let b = support_of(g, node, hb, bulk, rules, rng, i, j);
+                let b = support_of(g, node, hb, bulk, rules, rng, redraw, i, j);
                 bulk[i * g.h + j] = b;
                 loose += (b == B_LOOSE) as u64;
                 i += 2;
@@ -512,12 +497,10 @@ fn sweep_level(
     let mut c = lo + ((lo & 1) ^ p);
     while c < hi {
         let i = if c >= g.w { c - g.w } else { c };
-        let b = if let Some(key) = redraw {
-            support_redraw(g, node, hb, cells, rules, key, i, j)
-        } else if dense && i >= 1 && i + 1 < g.w && j >= 1 {
+        let b = if redraw.is_none() && dense && i >= 1 && i + 1 < g.w && j >= 1 {
             support_det_inner(g, node, hb, cells, rules, i, j)
         } else {
-            support_of(g, node, hb, cells, rules, rng, i, j)
+            support_of(g, node, hb, cells, rules, rng, redraw, i, j)
         };
         cells[i * g.h + j].store(b, Relaxed);
         loose += (b == B_LOOSE) as u64;
@@ -630,23 +613,9 @@ fn support_full(
         let parallel =
             rayon::current_num_threads() > 1 && strips >= 2 && g.w * g.h >= 4 * PARALLEL_MIN_NODES;
         support_sweep_strips(g, node, hb, bulk, rules, strips, parallel, dense, redraw)
-    } else if let Some(key) = redraw {
-        let mut loose = 0;
-        for j in 0..g.h {
-            for parity in 0..2 {
-                let mut i = parity;
-                while i < g.w {
-                    let b = support_redraw(g, node, hb, &*bulk, rules, key, i, j);
-                    bulk[i * g.h + j] = b;
-                    loose += (b == B_LOOSE) as u64;
-                    i += 2;
-                }
-            }
-        }
-        loose
     } else {
         let mut srng = stream(seed, update, 0, 0);
-        support_sweep(g, node, hb, bulk, rules, &mut srng)
+        support_sweep(g, node, hb, bulk, rules, &mut srng, redraw)
     }
 }
 
@@ -723,7 +692,7 @@ fn support_incremental(
             let old = bulk[k];
             let b = match mem.as_mut() {
                 Some(m) => support_mem(g, node, hb, &*bulk, m, i, j),
-                None => support_of(g, node, hb, bulk, rules, &mut dummy, i, j),
+                None => support_of(g, node, hb, bulk, rules, &mut dummy, None, i, j),
             };
             bulk[k] = b;
             *loose = *loose + (b == B_LOOSE) as u64 - (old == B_LOOSE) as u64;
