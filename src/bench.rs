@@ -56,21 +56,22 @@ const GAS_PARAMS: Params = Params {
 };
 
 /// Full GMLG update of a periodic gas (all rule families on), million site updates per second;
-/// `simd`: with the AVX-512 passes where the CPU has them (`World::simd`), else the scalar
+/// `simd`: with the AVX-512 passes where the CPU has them (`Stepper::simd`), else the scalar
 /// stages alone (the same result).
 pub fn gas_msups(n: usize, threads: usize, reps: usize, steps: u64, simd: bool) -> Stat {
     let rules = Rules::builtin(GAS_PARAMS).expect("rules");
     let mut w = World::new(n, n, true).expect("world");
     w.fill_random(0.2, 0.05, 1).expect("fill");
-    w.simd = simd;
+    let mut stepper = crate::Stepper::new();
+    stepper.simd = simd;
     let p = pool(threads);
-    p.install(|| crate::step(&mut w, &rules, 1));
+    p.install(|| stepper.step(&mut w, &rules, 1));
     let mut v: Vec<f64> = (0..reps)
         .map(|_| {
             let t = Instant::now();
             p.install(|| {
                 for _ in 0..steps {
-                    crate::step(&mut w, &rules, 1);
+                    stepper.step(&mut w, &rules, 1);
                 }
             });
             (n * n) as f64 * steps as f64 / t.elapsed().as_secs_f64() / 1e6
@@ -123,7 +124,7 @@ pub fn lookup_mps(reps: usize) -> Stat {
     let valid: Vec<usize> = (0..8192)
         .filter(|&i| rules.collision.entries[i] != u32::MAX)
         .collect();
-    let mut rng = crate::rng::stream(1, 0, 0, 0);
+    let mut rng = crate::engine::rng::stream(1, 0, 0, 0);
     let mut v: Vec<f64> = (0..reps)
         .map(|_| {
             let t = Instant::now();

@@ -1,9 +1,9 @@
 //! Long runs of the half-pile experiment: warm-up, measurement, `grains.csv`, `run.json`,
 //! atomic checkpoints and exact resume.
 
+use crate::engine::rules::Rules;
 use crate::error::GmlgError;
 use crate::pile::{Checkpoint, GrainRecord, Pile, PileConfig};
-use crate::rules::Rules;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -411,7 +411,7 @@ pub fn run_pile_observed(
     let secs = t0.elapsed().as_secs_f64();
     let summary = RunSummary {
         gmlg_version: crate::VERSION.into(),
-        generator: crate::builtin::generator().into(),
+        generator: crate::engine::builtin::generator().into(),
         rules_hash: format!("{:016x}", rules.set.rules_hash()),
         rules_dir: opts.rules_dir.as_ref().map(|p| p.display().to_string()),
         size: opts.cfg.size,

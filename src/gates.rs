@@ -6,9 +6,9 @@
 //! it, the gap to marginal stability widening. The half-pile and the silo disagree at low
 //! friction (calibration round 9), so the pile gates alone cannot tell V1.
 
+use crate::engine::rules::Rules;
 use crate::error::GmlgError;
 use crate::pile::{Pile, PileConfig, flank_angle};
-use crate::rules::Rules;
 use crate::ruleset::TableSet;
 use crate::silo::{SiloConfig, SlopeSample, angles, run_silo};
 use rayon::prelude::*;
@@ -69,7 +69,7 @@ impl GateConfig {
             sizes: vec![24],
             p_mu: vec![0.2, 0.5, 0.8],
             p_k: 0.5,
-            p_g: crate::rules::DEFAULT_P_G,
+            p_g: crate::engine::rules::DEFAULT_P_G,
             warmup: None,
             grains: 1500,
             seed: 1,
@@ -84,7 +84,7 @@ impl GateConfig {
             sizes: vec![24, 48],
             p_mu: vec![0.2, 0.35, 0.5, 0.65, 0.8],
             p_k: 0.5,
-            p_g: crate::rules::DEFAULT_P_G,
+            p_g: crate::engine::rules::DEFAULT_P_G,
             warmup: None,
             grains: 4000,
             seed: 1,

@@ -6,26 +6,20 @@
 pub mod analyze;
 pub mod audit;
 pub mod bench;
-pub mod builtin;
 pub mod driver;
+pub mod engine;
 pub mod error;
 pub mod gates;
 pub mod pile;
 pub mod record;
 pub mod render;
 pub mod reproduce;
-pub mod rng;
-pub mod rules;
 pub mod ruleset;
 pub mod silo;
-pub mod step;
 pub mod sweep;
-pub mod world;
 
+pub use engine::{Params, Rules, StepStats, Stepper, Totals, World};
 pub use error::GmlgError;
-pub use rules::{Params, Rules};
-pub use step::{StepStats, step};
-pub use world::{Totals, World};
 
 /// Version of this crate, recorded in outputs.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

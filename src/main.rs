@@ -64,7 +64,7 @@ pub(crate) struct ParamArgs {
     #[arg(long = "pmu", default_value_t = 0.5)]
     pub(crate) p_mu: f64,
     /// Gravity p_g: probability of a gravity move per update.
-    #[arg(long = "pg", default_value_t = gmlg::rules::DEFAULT_P_G)]
+    #[arg(long = "pg", default_value_t = gmlg::engine::rules::DEFAULT_P_G)]
     pub(crate) p_g: f64,
     /// Use the rule set in DIR (expanded and validated at run time) instead of the built-in tables.
     #[arg(long)]
@@ -282,7 +282,7 @@ struct GatesArgs {
     warmup: Option<u64>,
     #[arg(long = "pk", default_value_t = 0.5)]
     p_k: f64,
-    #[arg(long = "pg", default_value_t = gmlg::rules::DEFAULT_P_G)]
+    #[arg(long = "pg", default_value_t = gmlg::engine::rules::DEFAULT_P_G)]
     p_g: f64,
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -382,7 +382,8 @@ fn gas(a: GasArgs) -> Result<()> {
     };
     w.fill_random(a.density, a.rest_density, a.seed)
         .context("filling the box")?;
-    w.simd = !a.no_simd;
+    let mut stepper = gmlg::Stepper::new();
+    stepper.simd = !a.no_simd;
     let before = w.totals();
     let threads = a
         .threads
@@ -393,6 +394,7 @@ fn gas(a: GasArgs) -> Result<()> {
         a.params.rules.as_deref(),
         a.seed,
         &w,
+        false,
         serde_json::json!({"width": a.width, "height": a.height, "periodic": a.periodic,
             "density": a.density, "rest_density": a.rest_density, "steps": a.steps}),
     )?;
@@ -408,11 +410,11 @@ fn gas(a: GasArgs) -> Result<()> {
                         break;
                     }
                     r.before_step(&w);
-                    let st = gmlg::step(&mut w, &rules, a.seed);
+                    let st = stepper.step(&mut w, &rules, a.seed);
                     r.after_step(&w, &st);
                 }
                 None => {
-                    gmlg::step(&mut w, &rules, a.seed);
+                    stepper.step(&mut w, &rules, a.seed);
                 }
             }
         }
@@ -433,7 +435,7 @@ fn gas(a: GasArgs) -> Result<()> {
             "kinetic_initial": before.kinetic, "kinetic_final": after.kinetic,
             "potential_initial": before.potential, "potential_final": after.potential,
             "state_hash": format!("{hash:016x}"), "seconds": secs, "msups": msups,
-            "profile": if a.profile { serde_json::to_value(w.profile)? } else { serde_json::Value::Null },
+            "profile": if a.profile { serde_json::to_value(stepper.profile)? } else { serde_json::Value::Null },
         });
         println!("{j}");
     } else {
@@ -466,7 +468,7 @@ fn gas(a: GasArgs) -> Result<()> {
         println!("state hash {hash:016x}");
         println!("throughput {msups:.1} MSUPS ({secs:.3} s)");
         if a.profile {
-            let pr = w.profile;
+            let pr = stepper.profile;
             let tot = pr.support + pr.node + pr.bond + pr.sinks;
             let c = pr.counts;
             let sites = (w.width * w.height) as f64 * pr.updates.max(1) as f64;
@@ -648,6 +650,7 @@ fn pile(a: PileArgs) -> Result<()> {
         opts.rules_dir.as_deref(),
         opts.cfg.seed,
         &box_world,
+        !opts.cfg.full_updates,
         serde_json::to_value(&opts.cfg)?,
     )?;
     let p = pool(Some(opts.threads));
@@ -721,6 +724,7 @@ fn silo(a: SiloArgs) -> Result<()> {
         a.params.rules.as_deref(),
         a.seed,
         &gmlg::silo::silo_world(&cfg)?,
+        !cfg.full_updates,
         serde_json::to_value(&cfg)?,
     )?;
     let stop = record_cli::stop_on_ctrl_c(rec.is_some());
@@ -999,7 +1003,7 @@ fn bench(a: BenchArgs) -> Result<()> {
             );
         }
     }
-    if gmlg::step::simd_available() {
+    if gmlg::engine::step::simd_available() {
         push(
             &mut rows,
             "gas 1024x1024 scalar (--no-simd)".into(),

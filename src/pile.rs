@@ -4,11 +4,11 @@
 //! L+1 the sink past the open rim. Grains are dropped as S movers in column 2, `drop_height`
 //! rows above the local surface; the next one only when activity has ceased.
 
+use crate::engine::rules::Rules;
+use crate::engine::step::support_now;
+use crate::engine::{Stepper, World};
 use crate::error::GmlgError;
-use crate::rules::Rules;
 use crate::ruleset::lattice::*;
-use crate::step::{step, support_now};
-use crate::world::World;
 
 /// Configuration of a half-pile run.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -50,7 +50,7 @@ impl PileConfig {
                 self.size
             )));
         }
-        crate::world::check_box_memory(
+        crate::engine::world::check_box_memory(
             &format!("--size {}: the box", self.size),
             self.width(),
             self.height(),
@@ -170,7 +170,7 @@ pub fn mass_potential(w: &World) -> (u64, u64) {
 /// node, no outflow (the pile is quiescent when a grain is injected, so anything else means the
 /// grain has touched it: stopped, been stopped by friction, set a particle off or fluidized a
 /// node).
-pub fn free_flight(st: &crate::step::StepStats) -> bool {
+pub fn free_flight(st: &crate::engine::step::StepStats) -> bool {
     st.movers == 1 && st.fluid == 0 && st.loose == 0 && st.outflow == 0
 }
 
@@ -179,6 +179,8 @@ pub fn free_flight(st: &crate::step::StepStats) -> bool {
 pub struct Pile {
     pub cfg: PileConfig,
     pub world: World,
+    /// How the world is updated (active region or full updates).
+    pub stepper: Stepper,
     /// Grains injected so far.
     pub grains: u64,
     /// Grains whose avalanche hit the cap.
@@ -200,8 +202,8 @@ impl Pile {
         for i in 1..wd - 1 {
             w.set_solid(i, 0);
         }
-        w.active_region = !cfg.full_updates;
         Ok(Pile {
+            stepper: Stepper::with_active_region(!cfg.full_updates),
             cfg,
             world: w,
             grains: 0,
@@ -226,7 +228,7 @@ impl Pile {
 
     /// Switch active-region updating (on by default; results are identical either way).
     pub fn set_active_region(&mut self, on: bool) {
-        self.world.active_region = on;
+        self.stepper.active_region = on;
         self.world.invalidate();
     }
 
@@ -269,7 +271,7 @@ impl Pile {
         let mut capped = false;
         loop {
             obs.before_step(&self.world);
-            let st = step(&mut self.world, rules, self.cfg.seed);
+            let st = self.stepper.step(&mut self.world, rules, self.cfg.seed);
             obs.after_step(&self.world, &st);
             lifetime += 1;
             in_flight = in_flight && free_flight(&st);
@@ -456,7 +458,7 @@ impl Pile {
         csv_bytes: u64,
     ) -> Checkpoint {
         let remembered = (rules.support_memory() != crate::ruleset::tables::MEMORY_OFF)
-            .then(|| crate::step::remembered_support(&self.world))
+            .then(|| crate::engine::step::remembered_support(&self.world))
             .flatten();
         Checkpoint {
             magic: "gmlg-pile-checkpoint".into(),
@@ -516,7 +518,7 @@ impl Pile {
                         .collect(),
                 ),
             };
-            crate::step::restore_support(&mut p.world, bulk, draws)?;
+            crate::engine::step::restore_support(&mut p.world, bulk, draws)?;
         }
         p.grains = c.grains;
         p.capped = c.capped;

@@ -115,6 +115,7 @@ impl RecordArgs {
         rules_dir: Option<&Path>,
         seed: u64,
         w: &World,
+        active_region: bool,
         config: serde_json::Value,
     ) -> Result<Option<Recorder>> {
         if !self.active() {
@@ -129,7 +130,15 @@ impl RecordArgs {
                 "--record-min-lifetime re-simulates each kept avalanche from its starting state, which does not hold the support memory these rules use (`memory` in support.rules): it cannot be exact; use --record-grains"
             );
         }
-        let meta = Meta::new(experiment, rules, rules_dir, seed, w, sel.clone(), config);
+        let meta = Meta::new(
+            experiment,
+            rules,
+            rules_dir,
+            seed,
+            (w, active_region),
+            sel.clone(),
+            config,
+        );
         let mut sinks: Vec<Box<dyn Sink>> = Vec::new();
         if let Some(p) = &self.record {
             sinks.push(open_sink(p, &meta, self.record_every, self.record_scale)?);
@@ -144,7 +153,7 @@ impl RecordArgs {
                 },
             )?));
         }
-        Ok(Some(Recorder::new(sinks, sel, rules, seed)))
+        Ok(Some(Recorder::new(sinks, sel, rules, seed, active_region)))
     }
 }
 

@@ -2,9 +2,9 @@
 //! its particle count (as the paper's Fig. 5); solid geometry grey, sinks pale blue with the
 //! rim (the edge between sink and fluid nodes) drawn as a dark line; optional velocity arrows.
 
+use crate::engine::world::{GEOM, SINK, SOLID, World};
 use crate::error::GmlgError;
 use crate::ruleset::lattice::{MOVERS, momentum_of};
-use crate::world::{GEOM, SINK, SOLID, World};
 use std::path::Path;
 
 /// An RGB raster.

@@ -41,7 +41,7 @@ pub(crate) struct ReproduceArgs {
     #[arg(long = "pk", default_value_t = 0.5)]
     p_k: f64,
     /// Gravity p_g of every run (the paper does not give it; see docs/CALIBRATION.md).
-    #[arg(long = "pg", default_value_t = gmlg::rules::DEFAULT_P_G)]
+    #[arg(long = "pg", default_value_t = gmlg::engine::rules::DEFAULT_P_G)]
     p_g: f64,
 }
 

@@ -1,12 +1,11 @@
 //! Steady filling of a closed silo (the method of the paper's Fig. 4): grains poured at one
 //! point next to the left wall at a steady rate; the surface slope is fitted over time.
 
+use crate::engine::rules::Rules;
+use crate::engine::{Stepper, World};
 use crate::error::GmlgError;
 use crate::pile::{flank_angle_robust, surface_profile};
-use crate::rules::Rules;
 use crate::ruleset::lattice::NodeState;
-use crate::step::step;
-use crate::world::World;
 
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct SiloConfig {
@@ -52,7 +51,7 @@ impl SiloConfig {
                 self.width
             )));
         }
-        crate::world::check_box_memory(
+        crate::engine::world::check_box_memory(
             &format!("--width {}: the silo", self.width),
             self.width + 2,
             self.height(),
@@ -146,7 +145,6 @@ pub fn silo_world(cfg: &SiloConfig) -> Result<World, GmlgError> {
     for i in 0..wd {
         w.set_solid(i, 0);
     }
-    w.active_region = !cfg.full_updates;
     Ok(w)
 }
 
@@ -170,6 +168,7 @@ pub fn run_silo_observed(
     obs: &mut dyn crate::record::Observer,
 ) -> Result<(World, Vec<SlopeSample>), GmlgError> {
     let mut w = silo_world(cfg)?;
+    let mut stepper = Stepper::with_active_region(!cfg.full_updates);
     let col = 2;
     let mut samples = Vec::new();
     for g in 0..cfg.grains {
@@ -191,7 +190,7 @@ pub fn run_silo_observed(
         }
         for _ in 0..cfg.interval {
             obs.before_step(&w);
-            let st = step(&mut w, rules, cfg.seed);
+            let st = stepper.step(&mut w, rules, cfg.seed);
             obs.after_step(&w, &st);
         }
         if (g + 1) % cfg.sample_every == 0 {

@@ -51,10 +51,10 @@
 //! manifest where they differ.
 
 use crate::driver::{RunOptions, Warmup, run_pile, write_atomic};
+use crate::engine::rng::splitmix;
+use crate::engine::rules::{Params, Rules};
 use crate::error::GmlgError;
 use crate::pile::{GrainRecord, PileConfig};
-use crate::rng::splitmix;
-use crate::rules::{Params, Rules};
 use crate::silo::SiloConfig;
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
@@ -364,7 +364,7 @@ impl PlanSpec {
             grains,
             warmup: "auto".into(),
             p_k: 0.5,
-            p_g: crate::rules::DEFAULT_P_G,
+            p_g: crate::engine::rules::DEFAULT_P_G,
             master_seed: 1,
             max_updates_per_grain: 100_000,
             interval: 10,

@@ -93,7 +93,7 @@ pub(crate) struct SweepPlanArgs {
     warmup: String,
     #[arg(long = "pk", default_value_t = 0.5)]
     p_k: f64,
-    #[arg(long = "pg", default_value_t = gmlg::rules::DEFAULT_P_G)]
+    #[arg(long = "pg", default_value_t = gmlg::engine::rules::DEFAULT_P_G)]
     p_g: f64,
     /// Master seed: every task's seed is derived from it and the task's parameters.
     #[arg(long, default_value_t = 1)]

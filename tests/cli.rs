@@ -82,7 +82,7 @@ fn rules_check_show_dump_diff_audit() {
     let (c, out, _) = gmlg(&["rules", "dump", "--format", "csv", "--family", "bond"]);
     assert_eq!(c, 0);
     let rows: usize = out.lines().count() - 1;
-    let t = gmlg::builtin::tables();
+    let t = gmlg::engine::builtin::tables();
     let want: usize = t
         .bond
         .entries

@@ -1,7 +1,7 @@
 //! Conservation, determinism and physical sanity of the update.
 
 use gmlg::ruleset::lattice::*;
-use gmlg::{Params, Rules, World, step};
+use gmlg::{Params, Rules, Stepper, World};
 
 fn rules(p_k: f64, p_mu: f64, p_g: f64) -> Rules {
     Rules::builtin(Params { p_k, p_mu, p_g }).unwrap()
@@ -18,11 +18,12 @@ fn pool(n: usize) -> rayon::ThreadPool {
 fn mass_is_exact_over_1e5_updates_in_a_closed_box_with_gravity_and_friction() {
     let r = rules(0.5, 0.5, 0.1);
     let mut w = World::closed_box(24, 24).unwrap();
+    let mut stepper = Stepper::new();
     w.fill_random(0.3, 0.1, 11).unwrap();
     let m0 = w.totals().mass;
     assert!(m0 > 500);
     for t in 0..100_000u64 {
-        step(&mut w, &r, 11);
+        stepper.step(&mut w, &r, 11);
         if t % 997 == 0 {
             assert_eq!(w.totals().mass, m0, "mass changed at update {t}");
         }
@@ -47,11 +48,12 @@ fn mass_is_exact_over_1e5_updates_in_a_closed_box_with_gravity_and_friction() {
 fn momentum_is_exact_in_a_periodic_box_without_gravity() {
     let r = rules(0.5, 0.5, 0.0);
     let mut w = World::new(48, 40, true).unwrap();
+    let mut stepper = Stepper::new();
     w.fill_random(0.35, 0.15, 5).unwrap();
     let t0 = w.totals();
     assert_ne!(t0.momentum, (0, 0));
     for _ in 0..3000 {
-        step(&mut w, &r, 5);
+        stepper.step(&mut w, &r, 5);
         let t = w.totals();
         assert_eq!(t.momentum, t0.momentum);
         assert_eq!(t.mass, t0.mass);
@@ -62,10 +64,11 @@ fn momentum_is_exact_in_a_periodic_box_without_gravity() {
 fn kinetic_energy_never_increases_when_fully_inelastic_without_gravity() {
     let r = rules(0.0, 0.5, 0.0);
     let mut w = World::closed_box(40, 40).unwrap();
+    let mut stepper = Stepper::new();
     w.fill_random(0.3, 0.1, 3).unwrap();
     let mut k = w.totals().kinetic;
     for _ in 0..2000 {
-        step(&mut w, &r, 3);
+        stepper.step(&mut w, &r, 3);
         let k2 = w.totals().kinetic;
         assert!(k2 <= k, "kinetic energy rose from {k} to {k2}");
         k = k2;
@@ -77,10 +80,11 @@ fn elastic_gas_keeps_kinetic_energy_in_a_periodic_box() {
     // p_k = 1, no gravity, nothing bulk (periodic): every rule conserves the movers.
     let r = rules(1.0, 0.5, 0.0);
     let mut w = World::new(32, 32, true).unwrap();
+    let mut stepper = Stepper::new();
     w.fill_random(0.3, 0.1, 9).unwrap();
     let k0 = w.totals().kinetic;
     for _ in 0..500 {
-        step(&mut w, &r, 9);
+        stepper.step(&mut w, &r, 9);
     }
     assert_eq!(w.totals().kinetic, k0);
 }
@@ -92,10 +96,11 @@ fn run_hash(threads: usize, periodic: bool) -> u64 {
     } else {
         World::closed_box(100, 70).unwrap()
     };
+    let mut stepper = Stepper::new();
     w.fill_random(0.25, 0.05, 42).unwrap();
     pool(threads).install(|| {
         for _ in 0..300 {
-            step(&mut w, &r, 42);
+            stepper.step(&mut w, &r, 42);
         }
     });
     w.state_hash()
@@ -114,11 +119,12 @@ fn same_seed_same_hash_on_1_2_and_4_threads() {
 fn different_seeds_differ() {
     let r = rules(0.5, 0.5, 0.1);
     let mut a = World::closed_box(40, 40).unwrap();
+    let (mut stepper_a, mut stepper_b) = (Stepper::new(), Stepper::new());
     a.fill_random(0.3, 0.0, 1).unwrap();
     let mut b = a.clone();
     for _ in 0..50 {
-        step(&mut a, &r, 1);
-        step(&mut b, &r, 2);
+        stepper_a.step(&mut a, &r, 1);
+        stepper_b.step(&mut b, &r, 2);
     }
     assert_ne!(a.state_hash(), b.state_hash());
 }
@@ -127,11 +133,12 @@ fn different_seeds_differ() {
 fn a_rest_particle_with_nothing_below_falls() {
     let r = rules(0.5, 0.5, 0.5);
     let mut w = World::closed_box(9, 30).unwrap();
+    let mut stepper = Stepper::new();
     w.set_state(4, 20, NodeState::new(CENTRE, 0));
     let p0 = w.totals().potential;
     let mut fell = false;
     for _ in 0..200 {
-        step(&mut w, &r, 3);
+        stepper.step(&mut w, &r, 3);
         if w.totals().potential < p0 {
             fell = true;
             break;
@@ -144,10 +151,11 @@ fn a_rest_particle_with_nothing_below_falls() {
 fn a_grain_dropped_onto_the_floor_comes_to_rest_and_stays() {
     let r = rules(0.5, 0.5, 0.2);
     let mut w = World::closed_box(11, 30).unwrap();
+    let mut stepper = Stepper::new();
     w.set_state(5, 25, NodeState::new(1 << 3, 0)); // a mover heading down
     let mut rest_at = None;
     for t in 0..5000 {
-        step(&mut w, &r, 8);
+        stepper.step(&mut w, &r, 8);
         let tot = w.totals();
         assert_eq!(tot.mass, 1);
         if tot.kinetic == 0 && tot.fluidized == 0 && rest_at.is_none() && tot.potential <= 3 {
@@ -157,7 +165,7 @@ fn a_grain_dropped_onto_the_floor_comes_to_rest_and_stays() {
     let (t, _) = rest_at.expect("the grain never came to rest on the floor");
     let before = w.clone();
     for _ in 0..1000 {
-        step(&mut w, &r, 8);
+        stepper.step(&mut w, &r, 8);
     }
     assert_eq!(
         w.totals(),
@@ -172,14 +180,15 @@ fn a_grain_dropped_onto_the_floor_comes_to_rest_and_stays() {
 fn a_closed_box_under_gravity_settles_into_a_static_pile() {
     let r = rules(0.5, 0.5, 0.1);
     let mut w = World::closed_box(40, 40).unwrap();
+    let mut stepper = Stepper::new();
     w.fill_random(0.25, 0.0, 17).unwrap();
     let m = w.totals().mass;
     let mut settled = None;
     for t in 0..20_000 {
-        step(&mut w, &r, 17);
+        stepper.step(&mut w, &r, 17);
         let tot = w.totals();
         if tot.kinetic == 0 && tot.fluidized == 0 {
-            let (_, loose) = gmlg::step::support_now(&w, &r, 17);
+            let (_, loose) = gmlg::engine::step::support_now(&w, &r, 17);
             if loose == 0 {
                 settled = Some(t);
                 break;
@@ -199,8 +208,14 @@ fn a_closed_box_under_gravity_settles_into_a_static_pile() {
 fn runtime_expansion_of_rules_equals_the_builtin_tables_byte_for_byte() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("rules");
     let c = gmlg::ruleset::compile_dir(&dir).unwrap_or_else(|e| panic!("{e:?}"));
-    assert_eq!(c.tables.to_bytes(), gmlg::builtin::tables().to_bytes());
-    assert_eq!(c.tables.rules_hash(), gmlg::builtin::tables().rules_hash());
+    assert_eq!(
+        c.tables.to_bytes(),
+        gmlg::engine::builtin::tables().to_bytes()
+    );
+    assert_eq!(
+        c.tables.rules_hash(),
+        gmlg::engine::builtin::tables().rules_hash()
+    );
     // And a run with the run-time tables gives the same state hash.
     let p = Params {
         p_k: 0.5,
@@ -210,11 +225,12 @@ fn runtime_expansion_of_rules_equals_the_builtin_tables_byte_for_byte() {
     let a = Rules::from_dir(&dir, p).unwrap();
     let b = Rules::builtin(p).unwrap();
     let mut w1 = World::closed_box(50, 40).unwrap();
+    let (mut stepper_w1, mut stepper_w2) = (Stepper::new(), Stepper::new());
     w1.fill_random(0.3, 0.05, 4).unwrap();
     let mut w2 = w1.clone();
     for _ in 0..200 {
-        step(&mut w1, &a, 4);
-        step(&mut w2, &b, 4);
+        stepper_w1.step(&mut w1, &a, 4);
+        stepper_w2.step(&mut w2, &b, 4);
     }
     assert_eq!(w1.state_hash(), w2.state_hash());
 }
@@ -245,7 +261,7 @@ fn bad_parameters_and_sizes_are_typed_errors() {
 
 #[test]
 fn tables_footprint_is_pinned() {
-    let t = gmlg::builtin::tables();
+    let t = gmlg::engine::builtin::tables();
     assert_eq!(t.collision.entries.len(), 64 * 128);
     assert_eq!(
         t.friction.entries.len(),
@@ -295,24 +311,25 @@ fn parallel_support_sweep_gives_the_serial_result() {
             } else {
                 World::closed_box(390, 70).unwrap()
             };
+            let mut stepper = Stepper::new();
             w.fill_random(0.3, 0.3, 7).unwrap();
             pool(threads).install(|| {
                 for _ in 0..60 {
-                    step(&mut w, &r, 9);
+                    stepper.step(&mut w, &r, 9);
                 }
             });
             w
         };
         let w = run(1);
-        let serial = pool(1).install(|| gmlg::step::support_now(&w, &r, 9));
+        let serial = pool(1).install(|| gmlg::engine::step::support_now(&w, &r, 9));
         let bulk = serial
             .0
             .iter()
-            .filter(|&&b| b & gmlg::step::B_BULK != 0)
+            .filter(|&&b| b & gmlg::engine::step::B_BULK != 0)
             .count();
         assert!(bulk > 200 || periodic, "only {bulk} bulk nodes");
         for threads in [2, 3] {
-            let par = pool(threads).install(|| gmlg::step::support_now(&w, &r, 9));
+            let par = pool(threads).install(|| gmlg::engine::step::support_now(&w, &r, 9));
             assert!(serial == par, "periodic={periodic}, {threads} threads");
             assert_eq!(w.state_hash(), run(threads).state_hash());
         }
@@ -344,7 +361,7 @@ fn resolved_branch_programs_choose_as_the_table_programs() {
             (&r.set.bond, &r.bond),
             (&r.set.support, &r.support),
         ];
-        let mut rng = gmlg::rng::stream(3, 0, 0, 0);
+        let mut rng = gmlg::engine::rng::stream(3, 0, 0, 0);
         let mut checked = 0;
         for (table, lookup) in fams {
             for (idx, &e) in table.entries.iter().enumerate() {
@@ -352,7 +369,7 @@ fn resolved_branch_programs_choose_as_the_table_programs() {
                     continue;
                 }
                 for _ in 0..20 {
-                    let draw = gmlg::rng::Stream(rng.0.clone()).next_u64();
+                    let draw = gmlg::engine::rng::Stream(rng.0.clone()).next_u64();
                     let (hi, lo) = (draw >> 32, draw & 0xffff_ffff);
                     let prog = &table.prog;
                     let mut off = e as usize;
@@ -393,13 +410,14 @@ fn stage_counts_do_not_depend_on_threads_and_split_the_node_pass() {
     let r = rules(0.5, 0.5, 0.2);
     let run = |threads: usize, density: f64| {
         let mut w = World::new(400, 60, true).unwrap();
+        let mut stepper = Stepper::new();
         w.fill_random(density, density / 4.0, 5).unwrap();
         pool(threads).install(|| {
             for _ in 0..20 {
-                step(&mut w, &r, 5);
+                stepper.step(&mut w, &r, 5);
             }
         });
-        w.profile.counts
+        stepper.profile.counts
     };
     let c = run(1, 0.2);
     assert_eq!(c, run(2, 0.2));
@@ -453,42 +471,45 @@ fn avx512_passes_give_the_scalar_result() {
                 for i in 0..wd {
                     let k = i * ht + ht / 3;
                     w.node[k] = 0;
-                    w.hb[k] = gmlg::world::SOLID;
+                    w.hb[k] = gmlg::engine::world::SOLID;
                 }
                 w.invalidate();
             }
-            w.simd = simd;
+            let mut stepper = Stepper::new();
+            stepper.simd = simd;
             pool(threads).install(|| {
                 for _ in 0..25 {
-                    step(&mut w, &r, 11);
+                    stepper.step(&mut w, &r, 11);
                 }
             });
-            w
+            (w, stepper)
         };
-        let (v, s) = (run(true), run(false));
+        let ((v, vs), (s, ss)) = (run(true), run(false));
         let what = format!("{wd}×{ht} periodic={periodic} density={density}");
         assert!(v.node == s.node && v.hb == s.hb, "{what}: states differ");
         // The support sweep alone: the vector sweep's values against the scalar one's.
-        let (bv, lv) = gmlg::step::support_now(&v, &r, 11);
-        let (bs, ls) = gmlg::step::support_now(&s, &r, 11);
+        let (bv, lv) = vs.support_values(&v, &r, 11);
+        let (bs, ls) = ss.support_values(&s, &r, 11);
         assert!(bv == bs && lv == ls, "{what}: support differs");
         // (A periodic lattice has nothing below its row 0, so nothing is bulk there.)
-        let bulk = bs.iter().any(|&b| b != 0 && b != gmlg::step::B_LOOSE);
+        let bulk = bs
+            .iter()
+            .any(|&b| b != 0 && b != gmlg::engine::step::B_LOOSE);
         assert_eq!(bulk, !periodic || density > 0.3, "{what}");
-        assert_eq!(v.profile.counts, s.profile.counts, "{what}");
-        assert!(v.profile.counts.bond[1] > 0, "{what}: no bond drew");
+        assert_eq!(vs.profile.counts, ss.profile.counts, "{what}");
+        assert!(vs.profile.counts.bond[1] > 0, "{what}: no bond drew");
         assert_eq!(
-            (s.profile.vector_bonds, s.profile.vector_nodes),
+            (ss.profile.vector_bonds, ss.profile.vector_nodes),
             (0, 0),
             "{what}"
         );
-        if gmlg::step::simd_available() {
+        if gmlg::engine::step::simd_available() {
             // Most bond lookups of a full update are done by the vector pass, and on a dense
             // lattice (movers > nodes/4) most nodes too; a sparse one keeps its branches.
             // (A 64-row chunk that holds a solid node, as the shelf, is done by the scalar code.)
-            let c = v.profile.counts.bond[0];
+            let c = vs.profile.counts.bond[0];
             let share = if periodic && density > 0.3 { 10 } else { 2 };
-            let done = v.profile.vector_bonds;
+            let done = vs.profile.vector_bonds;
             assert!(done * share > c, "{what}: {done} of {c}");
             let nodes = (wd * ht * 25) as u64;
             if density * 6.0 > 0.3 {
@@ -496,10 +517,10 @@ fn avx512_passes_give_the_scalar_result() {
                 // round 10's fluidized pocket keeps more of it bulk, the vector pass takes
                 // 9 % of the 50×13 box's nodes (above 10 % with round 9's rules).
                 let share = if periodic { 3 } else { 15 };
-                let done = v.profile.vector_nodes;
+                let done = vs.profile.vector_nodes;
                 assert!(done * share > nodes, "{what}: {done} of {nodes}");
             } else {
-                assert_eq!(v.profile.vector_nodes, 0, "{what}");
+                assert_eq!(vs.profile.vector_nodes, 0, "{what}");
             }
         }
     }
@@ -535,11 +556,11 @@ fn avx512_support_sweep_gives_the_scalar_values_on_stacks() {
         for i in 0..wd {
             for j in 0..ht {
                 let k = i * ht + j;
-                if w.hb[k] & gmlg::world::GEOM != 0 {
+                if w.hb[k] & gmlg::engine::world::GEOM != 0 {
                     continue;
                 }
                 if periodic && j == 10 {
-                    w.hb[k] = gmlg::world::SOLID;
+                    w.hb[k] = gmlg::engine::world::SOLID;
                 } else if j >= lo && j < lo + 29 && (i * 7 + j * 3) % 97 != 0 {
                     w.node[k] = CENTRE | if (i + 2 * j) % 89 == 0 { FLUID } else { 0 };
                     w.hb[k] = if (i + j) % 5 == 0 { 1 << 3 } else { 0 };
@@ -547,10 +568,10 @@ fn avx512_support_sweep_gives_the_scalar_values_on_stacks() {
             }
         }
         w.invalidate();
-        let mut s = w.clone();
-        s.simd = false;
-        let (bv, lv) = gmlg::step::support_now(&w, &r, 3);
-        let (bs, ls) = gmlg::step::support_now(&s, &r, 3);
+        let mut scalar = Stepper::new();
+        scalar.simd = false;
+        let (bv, lv) = Stepper::new().support_values(&w, &r, 3);
+        let (bs, ls) = scalar.support_values(&w, &r, 3);
         let bulk = |i: usize| (0..ht).filter(|&j| bs[i * ht + j] & 3 != 0).count();
         // The outermost columns that can hold particles.
         let (a, b) = if walls { (1, wd - 2) } else { (0, wd - 1) };

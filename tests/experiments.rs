@@ -131,8 +131,9 @@ fn lifetime_from_contact_leaves_out_only_the_free_fall() {
         let rest0: Vec<u32> = (0..w.node.len())
             .map(|k| (w.node[k] & 0x40).count_ones() + (w.hb[k] & 0x3f).count_ones())
             .collect();
+        let mut stepper = p.stepper.clone();
         for u in 0..flight {
-            let st = gmlg::step::step(&mut w, &r, p.cfg.seed);
+            let st = stepper.step(&mut w, &r, p.cfg.seed);
             assert!(gmlg::pile::free_flight(&st), "update {u}");
             let rest: Vec<u32> = (0..w.node.len())
                 .map(|k| (w.node[k] & 0x40).count_ones() + (w.hb[k] & 0x3f).count_ones())

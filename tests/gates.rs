@@ -27,7 +27,7 @@ fn rules_copy(name: &str) -> std::path::PathBuf {
 
 #[test]
 fn gates_run_on_the_builtin_rules() {
-    let r = run_gates(gmlg::builtin::tables(), &small(), &|| {}).unwrap();
+    let r = run_gates(gmlg::engine::builtin::tables(), &small(), &|| {}).unwrap();
     let (runs, gates) = (r.runs, r.gates);
     assert_eq!(runs.len(), 2);
     assert_eq!(gates.len(), 3, "no silo gate when it is not asked for");
@@ -83,7 +83,7 @@ fn the_silo_gate_judges_v1_on_silo_runs() {
         ..small()
     };
     assert_eq!(cfg.jobs(), 4);
-    let r = run_gates(gmlg::builtin::tables(), &cfg, &|| {
+    let r = run_gates(gmlg::engine::builtin::tables(), &cfg, &|| {
         progress.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     })
     .unwrap();

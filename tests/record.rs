@@ -86,12 +86,12 @@ fn record_pile(dir: &Path, name: &str, sel: Selection, grains: u64) -> Made {
         &r,
         None,
         5,
-        &p.world,
+        (&p.world, p.stepper.active_region),
         sel.clone(),
         serde_json::to_value(&p.cfg).unwrap(),
     );
     let sink = McapSink::create(&path, &meta, sel.every, RenderOptions::default()).unwrap();
-    let mut rec = Recorder::new(vec![Box::new(sink)], sel, &r, 5);
+    let mut rec = Recorder::new(vec![Box::new(sink)], sel, &r, 5, p.stepper.active_region);
     let mut cap = Capture::default();
     let mut lifetimes = vec![];
     for g in 0..grains {
@@ -620,7 +620,13 @@ fn rrd_decodes_with_rerun_and_holds_the_entities() {
     }
     let path = d.join("pile.rrd");
     let sink = RrdSink::create(&path, 1, RenderOptions::default()).unwrap();
-    let mut rec = Recorder::new(vec![Box::new(sink)], Selection::default(), &r, 5);
+    let mut rec = Recorder::new(
+        vec![Box::new(sink)],
+        Selection::default(),
+        &r,
+        5,
+        p.stepper.active_region,
+    );
     let mut updates = 0;
     for g in 0..5 {
         updates += p.drop_grain_observed(&r, g, &mut rec).unwrap().lifetime;
@@ -870,8 +876,9 @@ fn metrics_agree_with_the_world_totals() {
     let r = rules();
     let mut w = World::closed_box(37, 29).unwrap();
     w.fill_random(0.3, 0.2, 11).unwrap();
+    let mut stepper = gmlg::Stepper::new();
     for _ in 0..5 {
-        let st = gmlg::step(&mut w, &r, 11);
+        let st = stepper.step(&mut w, &r, 11);
         let m = gmlg::record::Metrics::of(&w, &st, None);
         let t = w.totals();
         assert_eq!(

@@ -307,7 +307,7 @@ fn deviations_are_named_with_reasons() {
 
 #[test]
 fn collision_and_friction_tables_match_principles() {
-    let set = gmlg::builtin::tables();
+    let set = gmlg::engine::builtin::tables();
     let mut errs = Vec::new();
     let mut checked = 0;
     for i in 0..NODE_INPUTS {
@@ -350,7 +350,7 @@ fn collision_and_friction_tables_match_principles() {
 
 #[test]
 fn gravity_table_matches_principles() {
-    let set = gmlg::builtin::tables();
+    let set = gmlg::engine::builtin::tables();
     let mut errs = Vec::new();
     for ctx in 0u8..16 {
         if !ctx_possible(ctx) {
@@ -382,7 +382,7 @@ fn gravity_table_matches_principles() {
 
 #[test]
 fn bond_table_matches_model() {
-    let set = gmlg::builtin::tables();
+    let set = gmlg::engine::builtin::tables();
     for i in 0..BOND_INPUTS {
         let (xs, ys, bx, by) = bond_from_index(i);
         for x in POINTS {
@@ -451,7 +451,7 @@ type BulkAt = fn(f64) -> f64;
 
 #[test]
 fn support_table_matches_model() {
-    let set = gmlg::builtin::tables();
+    let set = gmlg::engine::builtin::tables();
     for x in POINTS {
         let want = 1.0 - x[2] * (1.0 - x[1] * x[1]);
         let got = set.exprs[set.persist as usize].eval(x);
@@ -509,7 +509,7 @@ fn support_table_matches_model() {
 
 #[test]
 fn paper_figure_cases_are_in_the_tables() {
-    let set = gmlg::builtin::tables();
+    let set = gmlg::engine::builtin::tables();
     let x = [0.4, 0.5, 0.1];
     let idx = |s: &str| -> usize {
         let mut n = NodeState::new(0, 0);
@@ -545,7 +545,7 @@ fn paper_figure_cases_are_in_the_tables() {
 
 #[test]
 fn the_named_wall_deviation_is_what_the_rules_say() {
-    let set = gmlg::builtin::tables();
+    let set = gmlg::engine::builtin::tables();
     let mut seen = 0;
     for i in 0..BOND_INPUTS {
         let (xs, ys, _, _) = bond_from_index(i);
@@ -566,7 +566,7 @@ fn the_named_wall_deviation_is_what_the_rules_say() {
 
 #[test]
 fn the_named_bond_deviation_is_what_the_rules_say() {
-    let set = gmlg::builtin::tables();
+    let set = gmlg::engine::builtin::tables();
     for x in POINTS {
         let s = (1.0 - x[1]) * x[2];
         let d = table_dist(set, &set.bond, bond_index(SIDE_M, SIDE_R, false, true), x).unwrap();

@@ -7,7 +7,7 @@ use common::gmlg;
 use gmlg::driver::{RunOptions, Warmup, run_pile};
 use gmlg::pile::{Pile, PileConfig};
 use gmlg::ruleset::lattice::NodeState;
-use gmlg::{Params, Rules, World};
+use gmlg::{Params, Rules, Stepper, World};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
@@ -165,16 +165,15 @@ fn without_memory_runs_are_unchanged() {
 
 /// A closed-floor lattice with one perched rest particle at (3, 1) (S the floor, SE the
 /// pocket-bulk particle at (4, 1), SW empty); with p_g = 0 nothing ever moves.
-fn perch_world(active: bool) -> (World, usize) {
+fn perch_world(active: bool) -> (World, Stepper, usize) {
     let mut w = World::new(10, 6, false).unwrap();
     for i in 0..10 {
         w.set_solid(i, 0);
     }
-    w.active_region = active;
     w.set_state(4, 1, NodeState::new(1 << 6, 0));
     w.set_state(3, 1, NodeState::new(1 << 6, 0));
     let k = w.idx(3, 1);
-    (w, k)
+    (w, Stepper::with_active_region(active), k)
 }
 
 #[test]
@@ -208,11 +207,11 @@ fn a_remembered_outcome_is_kept_while_the_inputs_stay_the_same() {
         gmlg::ruleset::tables::MEMORY_CONTACTS
     );
     let values = |rules: &Rules, active: bool, seed: u64| {
-        let (mut w, k) = perch_world(active);
+        let (mut w, mut stepper, k) = perch_world(active);
         (0..200)
             .map(|_| {
-                gmlg::step(&mut w, rules, seed);
-                gmlg::step::support_now(&w, rules, seed).0[k]
+                stepper.step(&mut w, rules, seed);
+                gmlg::engine::step::support_now(&w, rules, seed).0[k]
             })
             .collect::<Vec<u8>>()
     };
@@ -237,15 +236,15 @@ fn a_remembered_outcome_is_kept_while_the_inputs_stay_the_same() {
         "8 seeds, held {held}, dropped {dropped}"
     );
     // Removing the support (the input changes) makes the node loose; putting it back redraws.
-    let (mut w, k) = perch_world(true);
+    let (mut w, mut stepper, k) = perch_world(true);
     let mut seen = std::collections::BTreeSet::new();
     for _ in 0..40 {
         w.set_state(4, 1, NodeState::new(0, 0));
-        gmlg::step(&mut w, &with, 3);
-        assert_eq!(gmlg::step::support_now(&w, &with, 3).0[k], 4);
+        stepper.step(&mut w, &with, 3);
+        assert_eq!(gmlg::engine::step::support_now(&w, &with, 3).0[k], 4);
         w.set_state(4, 1, NodeState::new(1 << 6, 0));
-        gmlg::step(&mut w, &with, 3);
-        seen.insert(gmlg::step::support_now(&w, &with, 3).0[k]);
+        stepper.step(&mut w, &with, 3);
+        seen.insert(gmlg::engine::step::support_now(&w, &with, 3).0[k]);
     }
     assert_eq!(seen.into_iter().collect::<Vec<_>>(), vec![2, 4]);
 }
@@ -423,14 +422,14 @@ fn a_random_support_without_memory_redraws_by_node() {
             .unwrap();
         let g: Vec<_> = pool.install(|| (0..400).map(|_| p.drop_grain(&rules).unwrap()).collect());
         // The support of the next update, recomputed from the state alone, is the world's.
-        let (bulk, _) = gmlg::step::support_now(&p.world, &rules, 3);
+        let (bulk, _) = gmlg::engine::step::support_now(&p.world, &rules, 3);
         let fresh = p.world.clone();
         let mut again = World::new(fresh.width, fresh.height, false).unwrap();
         again.node = fresh.node.clone();
         again.hb = fresh.hb.clone();
         again.update = fresh.update;
         again.invalidate();
-        assert_eq!(bulk, gmlg::step::support_now(&again, &rules, 3).0);
+        assert_eq!(bulk, gmlg::engine::step::support_now(&again, &rules, 3).0);
         (g, p.world.state_hash())
     };
     let a = run(false, 1);
@@ -465,8 +464,8 @@ fn full_sweeps_of_a_redraw_table_give_the_memory_paths_values() {
         ] {
             let mut w = World::closed_box(width, 50).unwrap();
             w.fill_random(0.3, 0.2, 11).unwrap();
-            w.active_region = active;
-            w.simd = simd;
+            let mut stepper = Stepper::with_active_region(active);
+            stepper.simd = simd;
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
                 .build()
@@ -474,7 +473,7 @@ fn full_sweeps_of_a_redraw_table_give_the_memory_paths_values() {
             let mut loose = 0;
             pool.install(|| {
                 for _ in 0..40 {
-                    loose += gmlg::step(&mut w, &rules, 5).loose;
+                    loose += stepper.step(&mut w, &rules, 5).loose;
                 }
             });
             assert!(loose > 0, "disturbed nodes: random outcomes were drawn");

@@ -12,11 +12,11 @@ pub mod replay;
 #[cfg(feature = "rerun")]
 pub mod rrd_out;
 
+use crate::engine::rules::{Params, Rules};
+use crate::engine::step::StepStats;
+use crate::engine::world::{GEOM, SINK, SOLID, World};
 use crate::error::GmlgError;
 use crate::pile::GrainRecord;
-use crate::rules::{Params, Rules};
-use crate::step::StepStats;
-use crate::world::{GEOM, SINK, SOLID, World};
 
 /// Version of our message schema (state, metrics, events, metadata). A reader accepts every
 /// version up to its own.
@@ -72,10 +72,16 @@ impl Snapshot {
     }
     /// The same hash as [`World::state_hash`] of the world this is a copy of.
     pub fn hash(&self) -> u64 {
-        crate::world::state_hash(self.width, self.height, &self.node, &self.hb, self.outflow)
+        crate::engine::world::state_hash(
+            self.width,
+            self.height,
+            &self.node,
+            &self.hb,
+            self.outflow,
+        )
     }
     /// A world in this state (validated).
-    pub fn to_world(&self, active_region: bool) -> Result<World, GmlgError> {
+    pub fn to_world(&self) -> Result<World, GmlgError> {
         let mut w = World::from_state(
             self.width,
             self.height,
@@ -86,7 +92,6 @@ impl Snapshot {
         w.update = self.update;
         w.outflow = self.outflow;
         w.outflow_potential = self.outflow_potential;
-        w.active_region = active_region;
         Ok(w)
     }
 }
@@ -164,7 +169,7 @@ impl Frame {
         support: Option<(&Rules, u64)>,
     ) -> Frame {
         let classes = support.map(|(rules, seed)| {
-            let (bulk, _) = crate::step::support_now(w, rules, seed);
+            let (bulk, _) = crate::engine::step::support_now(w, rules, seed);
             classify(&w.node, &w.hb, &bulk)
         });
         Frame {
@@ -370,7 +375,7 @@ impl Meta {
         rules: &Rules,
         rules_dir: Option<&std::path::Path>,
         seed: u64,
-        w: &World,
+        (w, active_region): (&World, bool),
         selection: Selection,
         config: serde_json::Value,
     ) -> Meta {
@@ -378,7 +383,7 @@ impl Meta {
             magic: MAGIC.into(),
             schema_version: SCHEMA_VERSION,
             gmlg_version: crate::VERSION.into(),
-            generator: crate::builtin::generator().into(),
+            generator: crate::engine::builtin::generator().into(),
             experiment: experiment.into(),
             rules_hash: format!("{:016x}", rules.set.rules_hash()),
             rules_dir: rules_dir.map(|p| p.display().to_string()),
@@ -387,7 +392,7 @@ impl Meta {
             width: w.width,
             height: w.height,
             periodic: w.periodic,
-            active_region: w.active_region,
+            active_region,
             selection,
             config,
             command: std::env::args().collect(),
@@ -435,7 +440,6 @@ pub struct RecordStats {
 /// avalanche is re-simulated from that state, exactly, into the sinks.
 struct Pending {
     key: Option<Snapshot>,
-    active_region: bool,
     events: Vec<Event>,
 }
 
@@ -446,6 +450,8 @@ pub struct Recorder {
     sel: Selection,
     rules: Rules,
     seed: u64,
+    /// How the run updates (kept avalanches are re-simulated the same way).
+    active_region: bool,
     grain: Option<u64>,
     on: bool,
     key_due: bool,
@@ -455,14 +461,22 @@ pub struct Recorder {
 }
 
 impl Recorder {
-    /// A recorder that starts recording at once (a gas; a pile or silo narrows it per grain).
-    pub fn new(sinks: Vec<Box<dyn Sink>>, sel: Selection, rules: &Rules, seed: u64) -> Recorder {
+    /// A recorder that starts recording at once (a gas; a pile or silo narrows it per grain),
+    /// for a run with the rules, seed and active-region updating given.
+    pub fn new(
+        sinks: Vec<Box<dyn Sink>>,
+        sel: Selection,
+        rules: &Rules,
+        seed: u64,
+        active_region: bool,
+    ) -> Recorder {
         Recorder {
             sinks,
             on: sel.grains.is_none() && sel.min_lifetime.is_none(),
             sel,
             rules: rules.clone(),
             seed,
+            active_region,
             grain: None,
             key_due: true,
             pending: None,
@@ -507,14 +521,15 @@ impl Recorder {
         let Some(key) = p.key else {
             return Ok(());
         };
-        let mut w = key.to_world(p.active_region)?;
+        let mut w = key.to_world()?;
+        let mut stepper = crate::engine::Stepper::with_active_region(self.active_region);
         for e in p.events {
             self.emit(Item::Event(e));
         }
         self.key_due = true;
         while w.update < end.update {
             self.before_step(&w);
-            let st = crate::step::step(&mut w, &self.rules, self.seed);
+            let st = stepper.step(&mut w, &self.rules, self.seed);
             self.after_step(&w, &st);
         }
         if w.node != end.node || w.hb != end.hb || w.update != end.update {
@@ -552,7 +567,6 @@ impl Observer for Recorder {
         if self.on && self.sel.min_lifetime.is_some() {
             self.pending = Some(Pending {
                 key: None,
-                active_region: false,
                 events: Vec::new(),
             });
         }
@@ -584,7 +598,6 @@ impl Observer for Recorder {
         if let Some(p) = &mut self.pending {
             if p.key.is_none() {
                 p.key = Some(Snapshot::of(w));
-                p.active_region = w.active_region;
             }
             return;
         }

@@ -3,8 +3,8 @@
 
 use super::mcap_out::{METADATA_NAME, StateMsg, TOPIC_EVENTS, TOPIC_METRICS, TOPIC_STATE};
 use super::{Event, Frame, MAGIC, Meta, Metrics, SCHEMA_VERSION, Sink, Snapshot};
+use crate::engine::rules::Rules;
 use crate::error::GmlgError;
-use crate::rules::Rules;
 use crate::ruleset::lattice::NodeState;
 use base64::Engine as _;
 use std::collections::BTreeMap;
@@ -659,7 +659,7 @@ pub fn replay(
                 }
             }
             flush_events(snap.update, sinks)?;
-            let w = snap.to_world(rec.meta.active_region)?;
+            let w = snap.to_world()?;
             emit_frame(&w, s.grain, s.key, sinks, &mut sum)?;
             sum.stretches += s.key as u64;
             progress(sum.frames_out, total);
@@ -678,7 +678,8 @@ pub fn replay(
         if !want(s.grain) || done_upto.is_some_and(|u| snap.update <= u) {
             continue;
         }
-        let mut w = snap.to_world(rec.meta.active_region)?;
+        let mut w = snap.to_world()?;
+        let mut stepper = crate::engine::Stepper::with_active_region(rec.meta.active_region);
         sum.stretches += 1;
         flush_events(snap.update, sinks)?;
         emit_frame(&w, s.grain, true, sinks, &mut sum)?;
@@ -691,7 +692,7 @@ pub fn replay(
             if !want(m.grain) {
                 break;
             }
-            crate::step::step(&mut w, rules, rec.meta.seed);
+            stepper.step(&mut w, rules, rec.meta.seed);
             sum.simulated += 1;
             let h = format!("{:016x}", w.state_hash());
             if h != m.hash {

@@ -1,8 +1,8 @@
 //! A table set bound to parameter values: branch thresholds computed once, lookups with
 //! random selectors.
 
+use crate::engine::rng::Stream;
 use crate::error::GmlgError;
-use crate::rng::Stream;
 use crate::ruleset::lattice::NODE_INPUTS;
 use crate::ruleset::tables::{DET, INVALID};
 use crate::ruleset::{FamilyTable, TableSet};
@@ -196,7 +196,7 @@ impl Rules {
 
     /// The built-in tables (expanded from `rules/` at build time).
     pub fn builtin(params: Params) -> Result<Rules, GmlgError> {
-        Rules::new(crate::builtin::tables().clone(), params)
+        Rules::new(crate::engine::builtin::tables().clone(), params)
     }
 
     /// Tables expanded and validated at run time from a rule directory.

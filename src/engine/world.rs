@@ -1,6 +1,8 @@
 //! The lattice: offset columns with vertical bonds (MODEL.md §1), a node byte and a
 //! half-bond byte per node, solid and sink geometry, and the conserved quantities.
 
+use crate::engine::geometry::Geo;
+use crate::engine::rng::splitmix;
 use crate::error::GmlgError;
 use crate::ruleset::lattice::*;
 
@@ -33,18 +35,16 @@ pub fn state_hash(width: usize, height: usize, node: &[u8], hb: &[u8], outflow: 
     let mut h =
         crate::ruleset::tables::fnv1a(&[width.to_le_bytes(), height.to_le_bytes()].concat());
     for (a, b) in node.chunks(4096).zip(hb.chunks(4096)) {
-        h = crate::rng::splitmix(h ^ crate::ruleset::tables::fnv1a(a));
-        h = crate::rng::splitmix(h ^ crate::ruleset::tables::fnv1a(b));
+        h = splitmix(h ^ crate::ruleset::tables::fnv1a(a));
+        h = splitmix(h ^ crate::ruleset::tables::fnv1a(b));
     }
-    crate::rng::splitmix(h ^ outflow)
+    splitmix(h ^ outflow)
 }
 
-/// Columns per tile. Fixed (not derived from the thread count) so that the random streams,
-/// which are per tile, make a run independent of the number of threads.
-pub const TILE_COLS: usize = 16;
-
-/// Lattice state plus geometry and counters. Node (i, j) is stored at `i * height + j`
-/// (column-major), so a column's vertical bonds are contiguous and its parity is constant.
+/// The lattice state: geometry, particles, counters and the support values. Node (i, j) is
+/// stored at `i * height + j` (column-major), so a column's vertical bonds are contiguous and
+/// its parity is constant. How it is updated (scratch, caches, options, profile) is the
+/// [`Stepper`](crate::Stepper)'s.
 #[derive(Clone, Debug)]
 pub struct World {
     pub width: usize,
@@ -61,39 +61,79 @@ pub struct World {
     pub outflow: u64,
     pub outflow_potential: u64,
     pub(crate) sinks: Vec<usize>,
-    pub(crate) scratch: Scratch,
-    /// Update only the blocks that hold movers, fluidized nodes or loose rest particles (and
-    /// their neighbours); bit-identical to full updates. Off by default (dense gases gain
-    /// nothing); the pile and silo drivers turn it on.
-    pub active_region: bool,
-    pub(crate) dirty: Vec<usize>,
-    pub(crate) all_dirty: bool,
-    pub(crate) support_for: Option<u64>,
-    pub(crate) loose: u64,
-    pub(crate) block_act: Vec<bool>,
-    pub(crate) act_valid: bool,
-    pub(crate) newly_loose: Vec<usize>,
-    /// Movers outnumbered a quarter of the nodes at the last full update (a gas): the
-    /// update takes its branch-free paths, which cost more on a lattice that is mostly air.
-    pub(crate) dense: bool,
-    /// Use the AVX-512 bond pass of full updates when the CPU has it (on by default). The
-    /// result is bit-identical either way; turning it off measures the scalar path.
-    pub simd: bool,
-    /// Time spent per stage.
-    pub profile: crate::step::Profile,
+    /// Which nodes are bulk: what the node and bond rules of the next update read.
+    pub(crate) support: Support,
 }
 
+/// The support values of a world (MODEL.md §3.1) and what keeps them current: a function of
+/// the state (and, for a rule set with `memory`, of its history, which `memory` holds).
+#[derive(Clone, Debug)]
+pub(crate) struct Support {
+    /// Per node: `B_NONE`, a bulk kind (1 bulk, 2 perched) or `B_LOOSE` (see the step's
+    /// support module).
+    pub(crate) bulk: Vec<u8>,
+    pub(crate) memory: SupportMemory,
+    /// The update the values were computed for.
+    pub(crate) computed_for: Option<u64>,
+    /// Nodes that hold rest particles but are not bulk.
+    pub(crate) loose: u64,
+    /// Nodes changed since the values were computed (edits, and the last update's changes
+    /// in the active region), unless `all_dirty`.
+    pub(crate) dirty: Vec<usize>,
+    pub(crate) all_dirty: bool,
+    /// Nodes the last incremental computation made loose (their blocks wake up).
+    pub(crate) newly_loose: Vec<usize>,
+}
+
+impl Default for Support {
+    fn default() -> Self {
+        Support {
+            bulk: Vec::new(),
+            memory: SupportMemory::default(),
+            computed_for: None,
+            loose: 0,
+            dirty: Vec::new(),
+            all_dirty: true,
+            newly_loose: Vec::new(),
+        }
+    }
+}
+
+impl Support {
+    /// The values are those of update `update` and nothing changed since.
+    pub(crate) fn is_current(&self, update: u64) -> bool {
+        self.computed_for == Some(update) && !self.all_dirty && self.dirty.is_empty()
+    }
+}
+
+/// `SupportMemory::last` of a node that held no rest particle at its last evaluation.
+pub(crate) const NO_INPUT: u16 = u16::MAX;
+
+/// What a support rule set with `memory` keeps between updates (allocated only then): per
+/// node the support input of its last evaluation, whose outcome is the node's bulk value;
+/// and the fluidized nodes with a random outcome (mode `memory`: redrawn in every update,
+/// so the incremental sweep visits them even when nothing changed).
+/// In mode `memory contacts`, `last` holds the contact key (`contact_key`) and `draw` the
+/// node's random number.
 #[derive(Clone, Debug, Default)]
-pub(crate) struct Scratch {
-    pub bulk: Vec<u8>,
-    pub mid_node: Vec<u8>,
-    pub mid_hb: Vec<u8>,
-    pub spill: Vec<[u8; 2]>,
-    pub prev_node: Vec<u8>,
-    pub prev_hb: Vec<u8>,
-    pub support: crate::step::SupportScratch,
-    /// Row-major planes of the AVX-512 support sweep.
-    pub support_rows: Vec<u8>,
+pub(crate) struct SupportMemory {
+    pub(crate) last: Vec<u16>,
+    pub(crate) revisit: Vec<usize>,
+    pub(crate) draw: Vec<u64>,
+}
+
+impl SupportMemory {
+    pub(crate) fn new(n: usize, mode: u8) -> SupportMemory {
+        SupportMemory {
+            last: vec![NO_INPUT; n],
+            revisit: Vec::new(),
+            draw: if mode == crate::ruleset::tables::MEMORY_CONTACTS {
+                vec![0; n]
+            } else {
+                Vec::new()
+            },
+        }
+    }
 }
 
 /// Conserved and dissipated quantities of a state.
@@ -139,18 +179,7 @@ impl World {
             outflow: 0,
             outflow_potential: 0,
             sinks: vec![],
-            scratch: Scratch::default(),
-            profile: Default::default(),
-            active_region: false,
-            dirty: vec![],
-            all_dirty: true,
-            support_for: None,
-            loose: 0,
-            block_act: vec![],
-            act_valid: false,
-            newly_loose: vec![],
-            dense: false,
-            simd: true,
+            support: Support::default(),
         })
     }
 
@@ -186,24 +215,7 @@ impl World {
     /// Neighbour of (i, j) in direction d, with periodic wrap; `None` off the lattice.
     #[inline]
     pub fn neighbour(&self, i: usize, j: usize, d: usize) -> Option<(usize, usize)> {
-        let odd = (i & 1) as isize;
-        let (di, dj): (isize, isize) = match d {
-            0 => (0, 1),
-            1 => (1, odd),
-            2 => (1, odd - 1),
-            3 => (0, -1),
-            4 => (-1, odd - 1),
-            _ => (-1, odd),
-        };
-        let (w, h) = (self.width as isize, self.height as isize);
-        let (mut ni, mut nj) = (i as isize + di, j as isize + dj);
-        if self.periodic {
-            ni = ni.rem_euclid(w);
-            nj = nj.rem_euclid(h);
-        } else if ni < 0 || nj < 0 || ni >= w || nj >= h {
-            return None;
-        }
-        Some((ni as usize, nj as usize))
+        Geo::of(self).nb(i, j, d)
     }
 
     pub fn set_solid(&mut self, i: usize, j: usize) {
@@ -211,14 +223,14 @@ impl World {
         self.node[k] = 0;
         self.hb[k] = SOLID;
         self.sinks.retain(|s| *s != k);
-        self.all_dirty = true;
+        self.support.all_dirty = true;
     }
 
     pub fn set_sink(&mut self, i: usize, j: usize) {
         let k = self.idx(i, j);
         self.node[k] = 0;
         self.hb[k] = SINK;
-        self.all_dirty = true;
+        self.support.all_dirty = true;
         if !self.sinks.contains(&k) {
             self.sinks.push(k);
             self.sinks.sort();
@@ -244,12 +256,8 @@ impl World {
         debug_assert!(self.hb[k] & GEOM == 0, "set_state on geometry");
         self.node[k] = s.node & 0x7f;
         self.hb[k] = (self.hb[k] & GEOM) | (s.hb & 0x3f);
-        if !self.all_dirty {
-            self.dirty.push(k);
-        }
-        if self.act_valid {
-            let nby = self.height.div_ceil(crate::step::BLOCK);
-            self.block_act[(i / crate::step::BLOCK) * nby + j / crate::step::BLOCK] = true;
+        if !self.support.all_dirty {
+            self.support.dirty.push(k);
         }
     }
 
@@ -310,7 +318,7 @@ impl World {
         }
         w.node = node;
         w.hb = hb;
-        w.all_dirty = true;
+        w.support.all_dirty = true;
         Ok(w)
     }
 
@@ -328,8 +336,8 @@ impl World {
                 return Err(GmlgError::Value(format!("{name} {v} is outside [0, 1]")));
             }
         }
-        self.all_dirty = true;
-        let mut rng = crate::rng::stream(seed, u64::MAX, 99, 0);
+        self.support.all_dirty = true;
+        let mut rng = crate::engine::rng::stream(seed, u64::MAX, 99, 0);
         let t1 = (density * 4294967296.0) as u64;
         let t2 = (rest_density * 4294967296.0) as u64;
         for k in 0..self.node.len() {
@@ -356,11 +364,6 @@ impl World {
 
     /// Declare that `node`/`hb` were edited directly: the next update recomputes all support.
     pub fn invalidate(&mut self) {
-        self.all_dirty = true;
-    }
-
-    /// Number of tiles (column bands).
-    pub fn tiles(&self) -> usize {
-        self.width.div_ceil(TILE_COLS)
+        self.support.all_dirty = true;
     }
 }

@@ -13,12 +13,14 @@
 //! exactly as by the scalar stages and the result is bit-identical with them
 //! (`tests/engine.rs`). The scalar code is the portable fallback.
 
-use super::{B_BULK, BOND_APPLY, BondIn, ColPlan, Geo, StageCounts, TileOut};
-use crate::rules::Rules;
+use super::StageCounts;
+use super::bond::{BOND_APPLY, BondIn, ColPlan, TileOut};
+use super::support::B_BULK;
+use crate::engine::geometry::Geo;
+use crate::engine::rules::Rules;
+use crate::engine::world::{GEOM, SOLID};
 use crate::ruleset::lattice::{FLUID, MOVERS, OUT_FLUIDIZE, opp};
 use crate::ruleset::tables::{DET, INVALID};
-use crate::world::GEOM;
-use crate::world::SOLID;
 use std::arch::x86_64::*;
 
 /// Flag of a node that takes the scalar path whole (bits 0..2 of a flag: its bonds 0..2
@@ -43,7 +45,7 @@ pub(super) struct BondTables {
 const DRAWS: u8 = 0x80;
 
 impl BondTables {
-    pub(super) fn new(bond: &crate::rules::Lookup) -> BondTables {
+    pub(super) fn new(bond: &crate::engine::rules::Lookup) -> BondTables {
         let mut code = [DRAWS; 64];
         for (c, &e) in code.iter_mut().zip(&bond.entries) {
             if e & DET != 0 && e != INVALID {
@@ -390,32 +392,9 @@ pub(super) unsafe fn support_sweep(
             cell_e[r * stride + half[0] + 1] = cell_e[r * stride + 1];
         }
     }
-    // Support values by sub-table (the lower-left class picks one of 8 tables of 128).
-    // A random entry (`redraw`: a random table without memory, drawn by node) reads as
-    // RANDOM_LANE and is resolved lane by lane below, before the row's values are used.
-    let mut tab = [[0u8; 128]; 8];
-    for (x, &e) in rules.support.entries.iter().enumerate().take(1024) {
-        tab[x >> 7][x & 127] = if e & DET != 0 {
-            (e & 0xff) as u8
-        } else {
-            assert!(
-                redraw.is_some(),
-                "a random support table needs its draw key"
-            );
-            RANDOM_LANE
-        };
-    }
-    let t: Vec<(__m512i, __m512i)> = tab
-        .iter()
-        .map(|q| unsafe {
-            (
-                _mm512_loadu_si512(q.as_ptr() as *const _),
-                _mm512_loadu_si512(q[64..].as_ptr() as *const _),
-            )
-        })
-        .collect();
+    let t = unsafe { support_tables(rules, redraw.is_some()) };
     let mut lut = [0u8; 64];
-    lut[..16].copy_from_slice(&super::CLASS_LUT);
+    lut[..16].copy_from_slice(&super::support::CLASS_LUT);
     let lut = unsafe { _mm512_loadu_si512(lut.as_ptr() as *const _) };
     // Class of the nodes at `at..at + 64`: CLASS_LUT[solid | fluid << 1 | kind << 2].
     let class = |cells: &[u8], at: usize| unsafe {
@@ -464,30 +443,11 @@ pub(super) unsafe fn support_sweep(
                 let holds = _mm512_test_epi8_mask(own, set(PRE_HOLDS)) & k;
                 let random = _mm512_cmpeq_epi8_mask(v, set(RANDOM_LANE)) & holds;
                 if random != 0
-                    && let Some((seed, update)) = redraw
+                    && let Some(key) = redraw
                 {
-                    // The scalar draw of each such node (a hash of seed, update and node,
-                    // as `support_mem` makes it), from its support input.
-                    let (mut va, mut la, mut sa) = ([0u8; 64], [0u8; 64], [0u8; 64]);
-                    unsafe {
-                        _mm512_storeu_si512(va.as_mut_ptr() as *mut _, v);
-                        _mm512_storeu_si512(la.as_mut_ptr() as *mut _, low);
-                        _mm512_storeu_si512(sa.as_mut_ptr() as *mut _, sw);
-                    }
-                    let mut bits = random;
-                    while bits != 0 {
-                        let l = bits.trailing_zeros() as usize;
-                        bits &= bits - 1;
-                        let x = (sa[l] as usize) << 7 | la[l] as usize;
-                        let i = 2 * (m + l) + p;
-                        let kk = i * h + (r - 1);
-                        va[l] = rules.pick_with(
-                            &rules.support,
-                            x,
-                            super::memory_draw(seed, update, kk),
-                        ) as u8;
-                    }
-                    v = unsafe { _mm512_loadu_si512(va.as_ptr() as *const _) };
+                    // Node (2(m + l) + p, r − 1) of lane l.
+                    let first = (2 * m + p) * h + (r - 1);
+                    v = unsafe { draw_lanes(rules, key, v, low, sw, random, first, 2 * h) };
                 }
                 let zero = _mm512_cmpeq_epi8_mask(v, _mm512_setzero_si512());
                 v = _mm512_mask_mov_epi8(v, zero, set(super::B_LOOSE));
@@ -518,6 +478,68 @@ pub(super) unsafe fn support_sweep(
     loose
 }
 
+/// The support table as 8 sub-tables of 128 values (the lower-left class picks one), each as
+/// two vectors for `_mm512_permutex2var_epi8`. A random entry (a random table without memory,
+/// drawn by node: `drawn`) reads as `RANDOM_LANE`, resolved by [`draw_lanes`].
+///
+/// # Safety
+/// The CPU must have AVX-512 F, BW and VBMI (`available`).
+#[target_feature(enable = "avx512f,avx512bw,avx512vbmi")]
+unsafe fn support_tables(rules: &Rules, drawn: bool) -> Vec<(__m512i, __m512i)> {
+    let mut tab = [[0u8; 128]; 8];
+    for (x, &e) in rules.support.entries.iter().enumerate().take(1024) {
+        tab[x >> 7][x & 127] = if e & DET != 0 {
+            (e & 0xff) as u8
+        } else {
+            assert!(drawn, "a random support table needs its draw key");
+            RANDOM_LANE
+        };
+    }
+    tab.iter()
+        .map(|q| unsafe {
+            (
+                _mm512_loadu_si512(q.as_ptr() as *const _),
+                _mm512_loadu_si512(q[64..].as_ptr() as *const _),
+            )
+        })
+        .collect()
+}
+
+/// The values `v` with each lane of `random` drawn as the scalar sweep draws it (a hash of
+/// seed, update and node, as `support_mem` makes it), from its support input (`low`, and
+/// `sw` the lower-left class). Lane l is node `first + l * step`.
+///
+/// # Safety
+/// The CPU must have AVX-512 F, BW and VBMI (`available`).
+#[target_feature(enable = "avx512f,avx512bw,avx512vbmi")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn draw_lanes(
+    rules: &Rules,
+    (seed, update): (u64, u64),
+    v: __m512i,
+    low: __m512i,
+    sw: __m512i,
+    random: __mmask64,
+    first: usize,
+    step: usize,
+) -> __m512i {
+    let (mut va, mut la, mut sa) = ([0u8; 64], [0u8; 64], [0u8; 64]);
+    unsafe {
+        _mm512_storeu_si512(va.as_mut_ptr() as *mut _, v);
+        _mm512_storeu_si512(la.as_mut_ptr() as *mut _, low);
+        _mm512_storeu_si512(sa.as_mut_ptr() as *mut _, sw);
+    }
+    let mut bits = random;
+    while bits != 0 {
+        let l = bits.trailing_zeros() as usize;
+        bits &= bits - 1;
+        let x = (sa[l] as usize) << 7 | la[l] as usize;
+        let draw = super::memory::memory_draw(seed, update, first + l * step);
+        va[l] = rules.pick_with(&rules.support, x, draw) as u8;
+    }
+    unsafe { _mm512_loadu_si512(va.as_ptr() as *const _) }
+}
+
 /// The `pre` planes from the column-major state: column i = 2m + p, row j → plane p, row
 /// j + 1, index m + 1. By bands of rows (so the rows written stay in the cache), on several
 /// threads when `parallel`.
@@ -541,7 +563,8 @@ fn transpose_in(
             let plane = if p == 0 { &mut *ce } else { &mut *co };
             let (cn, ch) = (&node[i * h + j0..i * h + j1], &hb[i * h + j0..i * h + j1]);
             for (t, (&n, &x)) in cn.iter().zip(ch).enumerate() {
-                let holds = (x & crate::world::GEOM == 0) & ((n & CENTRE) | (x & 0x3f) != 0);
+                let holds =
+                    (x & crate::engine::world::GEOM == 0) & ((n & CENTRE) | (x & 0x3f) != 0);
                 plane[t * stride + m] = (x >> 6) & PRE_SOLID | (n >> 7) << 1 | (holds as u8) << 2;
             }
         }
