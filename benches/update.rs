@@ -3,7 +3,7 @@
 //! `gmlg bench` runs the same workloads with median/min/max and the C yardstick.
 
 use criterion::{Criterion, black_box, criterion_group, criterion_main};
-use gmlg::pile::{Pile, PileConfig};
+use gmlg::experiments::pile::{Pile, PileConfig};
 use gmlg::{Params, Rules, World, step};
 
 fn gas_update(c: &mut Criterion) {
@@ -49,7 +49,7 @@ fn pile_grains(c: &mut Criterion) {
 
 fn lookup(c: &mut Criterion) {
     let rules = Rules::builtin(Params::default()).unwrap();
-    let mut rng = gmlg::rng::stream(1, 0, 0, 0);
+    let mut rng = gmlg::engine::rng::stream(1, 0, 0, 0);
     let valid: Vec<usize> = (0..8192)
         .filter(|&i| rules.collision.entries[i] != u32::MAX)
         .collect();

@@ -1,4 +1,4 @@
-//! Diagnostic for avalanches that never end (docs/CALIBRATION.md, round 10).
+//! Diagnostic for avalanches that never end (a self-sustaining loose region; docs/CALIBRATION.md).
 //!
 //! Fills a half-pile from empty with a rule set and counts the grains whose avalanche runs
 //! long (T > 2 000, T > 20 000) or into the cap. With `--dump`, it stops at the first capped
@@ -10,10 +10,10 @@
 //! cargo run --release --example loose_probe -- rules 48 0.2 100000 8000
 //! ```
 
-use gmlg::pile::{Pile, PileConfig};
-use gmlg::rules::{Params, Rules};
-use gmlg::step::{B_BULK, B_LOOSE, support_now};
-use gmlg::world::World;
+use gmlg::engine::rules::{Params, Rules};
+use gmlg::engine::step::{B_BULK, B_LOOSE, support_now};
+use gmlg::engine::world::World;
+use gmlg::experiments::pile::{Pile, PileConfig};
 use std::path::Path;
 
 fn usage() -> ! {
@@ -81,7 +81,7 @@ fn main() {
     let params = Params {
         p_k: 0.5,
         p_mu,
-        p_g: gmlg::rules::DEFAULT_P_G,
+        p_g: gmlg::engine::rules::DEFAULT_P_G,
     };
     let rules = Rules::from_dir(Path::new(dir), params).unwrap_or_else(|e| {
         eprintln!("{e}");

@@ -1,6 +1,6 @@
 //! The analysis functions on synthetic data with known answers.
 
-use gmlg::analyze::*;
+use gmlg::analysis::*;
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 

@@ -4,25 +4,16 @@ use std::path::Path;
 
 mod common;
 use common::gmlg;
-
-fn tmp(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("gmlg-analyze-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
+use common::scratch as tmp;
 
 fn assert_png(p: &Path) {
-    let f = std::fs::File::open(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
-    assert!(f.metadata().unwrap().len() > 0);
-    let mut r = png::Decoder::new(std::io::BufReader::new(f))
-        .read_info()
-        .unwrap_or_else(|e| panic!("{}: {e}", p.display()));
-    let mut buf = vec![0; r.output_buffer_size().unwrap()];
-    let info = r.next_frame(&mut buf).unwrap();
-    assert!(info.width >= 640 && info.height >= 480, "{}", p.display());
+    let img = image::open(p)
+        .unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+        .to_rgb8();
+    assert!(img.width() >= 640 && img.height() >= 480, "{}", p.display());
     // Not a blank image: labels, axes and curves leave many non-white pixels.
-    let dark = buf
+    let dark = img
+        .as_raw()
         .chunks(3)
         .filter(|px| px.iter().any(|&c| c < 128))
         .count();

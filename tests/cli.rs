@@ -91,19 +91,20 @@ fn rules_check_show_dump_diff_audit() {
         .sum();
     assert_eq!(rows, want);
     // Diff against an edited copy.
-    let dir = std::env::temp_dir().join(format!("gmlg-cli-rules-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    for f in gmlg::ruleset::RULE_FILES {
-        std::fs::copy(format!("rules/{f}"), dir.join(f)).unwrap();
-    }
-    let b = std::fs::read_to_string(dir.join("bond.rules"))
-        .unwrap()
-        .replace("  p_k   -> A A\n  1-p_k -> R R", "  1 -> A A");
-    std::fs::write(dir.join("bond.rules"), b).unwrap();
-    let (c, out, err) = gmlg(&["rules", "diff", "rules", dir.to_str().unwrap()]);
+    let base = common::rule_set("cli-rules-base", &[]);
+    let dir = common::rule_set(
+        "cli-rules-elastic",
+        &[("bond.rules", "bond-head-on-elastic.rules")],
+    );
+    let (c, out, err) = gmlg(&[
+        "rules",
+        "diff",
+        base.to_str().unwrap(),
+        dir.to_str().unwrap(),
+    ]);
     assert_eq!(c, 0, "{err}");
     assert!(out.trim_end().ends_with("4 input(s) differ"), "{out}");
-    let (c, out, _) = gmlg(&["rules", "audit"]);
+    let (c, out, _) = gmlg(&["rules", "audit", "--rules", base.to_str().unwrap()]);
     assert_eq!(c, 0);
     assert!(out.contains("set_off"), "{out}");
     // A broken copy: exit 1 with file:line:col and a caret.
@@ -115,8 +116,10 @@ fn rules_check_show_dump_diff_audit() {
         "{err}"
     );
     assert!(err.contains('^'));
-    // And a run with --rules on the valid directory equals the built-in run.
-    std::fs::copy("rules/bond.rules", dir.join("bond.rules")).unwrap();
+    // And a run with --rules on a copy of the built-in rules equals the built-in run.
+    for f in gmlg::ruleset::RULE_FILES {
+        std::fs::copy(format!("rules/{f}"), dir.join(f)).unwrap();
+    }
     let h = |extra: &[&str]| {
         let mut a = vec![
             "gas", "--width", "40", "--height", "40", "--steps", "50", "--json",
@@ -126,6 +129,7 @@ fn rules_check_show_dump_diff_audit() {
     };
     assert_eq!(h(&[]), h(&["--rules", dir.to_str().unwrap()]));
     std::fs::remove_dir_all(&dir).unwrap();
+    std::fs::remove_dir_all(&base).unwrap();
 }
 
 #[test]

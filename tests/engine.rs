@@ -1,5 +1,8 @@
 //! Conservation, determinism and physical sanity of the update.
 
+mod common;
+
+use gmlg::error::{ErrorKind, Setting};
 use gmlg::ruleset::lattice::*;
 use gmlg::{Params, Rules, Stepper, World};
 
@@ -243,20 +246,20 @@ fn bad_parameters_and_sizes_are_typed_errors() {
             p_mu: 0.5,
             p_g: 0.1
         }),
-        Err(gmlg::GmlgError::Probability { name: "p_k", .. })
+        Err(e) if matches!(e.kind(), ErrorKind::Probability { name: "p_k", .. })
     ));
-    assert!(matches!(
-        World::new(0, 10, false),
-        Err(gmlg::GmlgError::Size(_))
-    ));
-    assert!(matches!(
-        World::new(1 << 20, 1 << 20, false),
-        Err(gmlg::GmlgError::Size(_))
-    ));
-    assert!(matches!(
-        World::new(7, 10, true),
-        Err(gmlg::GmlgError::Size(_))
-    ));
+    let lattice = |r: Result<World, gmlg::GmlgError>| {
+        matches!(
+            r.map_err(|e| e.into_kind()),
+            Err(ErrorKind::Setting {
+                setting: Setting::Lattice,
+                ..
+            })
+        )
+    };
+    assert!(lattice(World::new(0, 10, false)));
+    assert!(lattice(World::new(1 << 20, 1 << 20, false)));
+    assert!(lattice(World::new(7, 10, true)));
 }
 
 #[test]
@@ -279,17 +282,11 @@ fn tables_footprint_is_pinned() {
 /// closed (a settling pile with bulk) and periodic.
 #[test]
 fn parallel_support_sweep_gives_the_serial_result() {
-    // The built-in support has a random case (round 11); rounds 2–9's support is certain.
-    let dir = std::env::temp_dir().join(format!("gmlg-engine-det-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    for e in std::fs::read_dir("rules").unwrap().flatten() {
-        std::fs::copy(e.path(), dir.join(e.file_name())).unwrap();
-    }
-    std::fs::copy(
-        "docs/calib9/round9-support.rules",
-        dir.join("support.rules"),
-    )
-    .unwrap();
+    // The strips need a certain support table.
+    let dir = common::rule_set(
+        "engine-certain",
+        &[("support.rules", "support-certain-perch.rules")],
+    );
     let r = Rules::from_dir(
         &dir,
         Params {
@@ -513,9 +510,9 @@ fn avx512_passes_give_the_scalar_result() {
             assert!(done * share > c, "{what}: {done} of {c}");
             let nodes = (wd * ht * 25) as u64;
             if density * 6.0 > 0.3 {
-                // A small dense closed box is mostly bulk, whose movers draw friction: since
-                // round 10's fluidized pocket keeps more of it bulk, the vector pass takes
-                // 9 % of the 50×13 box's nodes (above 10 % with round 9's rules).
+                // A small dense closed box is mostly bulk, whose movers draw friction: the
+                // vector pass takes about 9 % of the 50×13 box's nodes (more with a support
+                // that keeps less of it bulk).
                 let share = if periodic { 3 } else { 15 };
                 let done = vs.profile.vector_nodes;
                 assert!(done * share > nodes, "{what}: {done} of {nodes}");

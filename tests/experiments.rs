@@ -1,8 +1,10 @@
 //! The half-pile driver and the silo: exact accounting, determinism, resume, geometry.
 
 mod common;
-use gmlg::driver::{RunOptions, Warmup, run_pile};
-use gmlg::pile::{Pile, PileConfig, activity, potential};
+use gmlg::experiments::driver::{RunOptions, run_pile};
+use gmlg::experiments::pile::{Pile, PileConfig};
+use gmlg::io::run::Warmup;
+
 use gmlg::{Params, Rules};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
@@ -20,19 +22,20 @@ fn rules(p_mu: f64) -> Rules {
 fn mass_and_energy_balance_exactly_for_every_grain() {
     let r = rules(0.34);
     let mut p = Pile::new(PileConfig::new(12, 3)).unwrap();
-    let mut u_total_in = potential(&p.world);
+    let mut u_total_in = p.world.mass_potential().1;
     let mut diss_sum = 0i64;
     let mut out_pot0 = p.world.outflow_potential;
     let mut saw_outflow = false;
     for _ in 0..400 {
-        let (m0, _, _) = activity(&p.world);
-        let u0 = potential(&p.world);
-        let top = p.surface_row(gmlg::pile::DROP_COLUMN);
-        let level = p
-            .world
-            .level(gmlg::pile::DROP_COLUMN, top + p.cfg.drop_height);
+        let (m0, _, _) = p.world.activity();
+        let u0 = p.world.mass_potential().1;
+        let top = p.surface_row(gmlg::experiments::pile::DROP_COLUMN);
+        let level = p.world.level(
+            gmlg::experiments::pile::DROP_COLUMN,
+            top + p.cfg.drop_height,
+        );
         let rec = p.drop_grain(&r).unwrap();
-        let (m1, _, _) = activity(&p.world);
+        let (m1, _, _) = p.world.activity();
         assert_eq!(m1, rec.mass);
         assert_eq!(rec.mass, m0 + 1 - rec.outflow, "grain {}", rec.grain);
         let u_out = p.world.outflow_potential - out_pot0;
@@ -41,7 +44,7 @@ fn mass_and_energy_balance_exactly_for_every_grain() {
             rec.dissipated,
             (u0 + level) as i64 - rec.potential as i64 - u_out as i64
         );
-        assert_eq!(rec.potential, potential(&p.world));
+        assert_eq!(rec.potential, p.world.mass_potential().1);
         u_total_in += level;
         diss_sum += rec.dissipated;
         saw_outflow |= rec.outflow > 0;
@@ -54,7 +57,7 @@ fn mass_and_energy_balance_exactly_for_every_grain() {
     // Telescoping: everything put in = what is there + what left + what was dissipated.
     assert_eq!(
         u_total_in as i64,
-        potential(&p.world) as i64 + p.world.outflow_potential as i64 + diss_sum
+        p.world.mass_potential().1 as i64 + p.world.outflow_potential as i64 + diss_sum
     );
 }
 
@@ -121,10 +124,10 @@ fn lifetime_from_contact_leaves_out_only_the_free_fall() {
         let mut w = before;
         let top = (1..w.height)
             .rev()
-            .find(|&j| w.state(gmlg::pile::DROP_COLUMN, j).mass() > 0)
+            .find(|&j| w.state(gmlg::experiments::pile::DROP_COLUMN, j).mass() > 0)
             .unwrap_or(0);
         w.set_state(
-            gmlg::pile::DROP_COLUMN,
+            gmlg::experiments::pile::DROP_COLUMN,
             top + p.cfg.drop_height,
             gmlg::ruleset::lattice::NodeState::new(1 << 3, 0),
         );
@@ -134,7 +137,7 @@ fn lifetime_from_contact_leaves_out_only_the_free_fall() {
         let mut stepper = p.stepper.clone();
         for u in 0..flight {
             let st = stepper.step(&mut w, &r, p.cfg.seed);
-            assert!(gmlg::pile::free_flight(&st), "update {u}");
+            assert!(gmlg::experiments::pile::free_flight(&st), "update {u}");
             let rest: Vec<u32> = (0..w.node.len())
                 .map(|k| (w.node[k] & 0x40).count_ones() + (w.hb[k] & 0x3f).count_ones())
                 .collect();
@@ -156,13 +159,13 @@ fn a_pile_grows_to_a_surface_slope_of_at_least_30_degrees() {
         p.drop_grain(&r).unwrap();
     }
     let prof = p.profile();
-    let a = gmlg::pile::slope_angle(&prof, 1, 0.6).expect("a slope");
+    let a = gmlg::experiments::surface::slope_angle(&prof, 1, 0.6).expect("a slope");
     assert!(a >= 30.0, "slope {a:.1}° with profile {prof:?}");
 }
 
 #[test]
 fn the_robust_flank_angle_reads_a_lattice_line_behind_a_filling_front() {
-    use gmlg::pile::{flank_angle, flank_angle_robust};
+    use gmlg::experiments::surface::{flank_angle, flank_angle_robust};
     // A 30° flank (half a row per column) whose lower third is covered by a fresh layer one
     // row thick, ending in a step (the front of steady filling), and a grain resting on the
     // surface near the summit: least squares reads it low, the median of pairwise slopes on
@@ -190,7 +193,7 @@ fn the_robust_flank_angle_reads_a_lattice_line_behind_a_filling_front() {
 
 #[test]
 fn the_flank_angle_reads_the_slope_below_the_summit() {
-    use gmlg::pile::{flank_angle, slope_angle};
+    use gmlg::experiments::surface::{flank_angle, slope_angle};
     // A 30° flank (half a row per column, heights in rows; columns √3/2 apart) from column 4
     // on, behind a crater that rises toward the summit at column 4.
     let mut prof: Vec<f64> = (0..20).map(|k| 20.0 - 0.5 * k as f64).collect();
@@ -241,7 +244,7 @@ fn bad_configurations_are_refused_before_work() {
     let dir = std::env::temp_dir().join(format!("gmlg-file-{}", std::process::id()));
     std::fs::write(&dir, b"x").unwrap();
     assert!(
-        gmlg::driver::prepare_out_dir(&dir, true)
+        gmlg::io::prepare_out_dir(&dir, true, &gmlg::experiments::driver::OUTPUTS)
             .unwrap_err()
             .to_string()
             .contains("is a file")
@@ -249,12 +252,16 @@ fn bad_configurations_are_refused_before_work() {
     std::fs::remove_file(&dir).unwrap();
     let d2 = std::env::temp_dir().join(format!("gmlg-exists-{}", std::process::id()));
     std::fs::create_dir_all(&d2).unwrap();
-    assert!(
-        gmlg::driver::prepare_out_dir(&d2, false)
-            .unwrap_err()
-            .to_string()
-            .contains("--force")
-    );
+    // The library says what is wrong; the CLI adds the flags (`--force`, `--resume`).
+    let e = gmlg::io::prepare_out_dir(&d2, false, &gmlg::experiments::driver::OUTPUTS).unwrap_err();
+    assert!(matches!(
+        e.kind(),
+        gmlg::ErrorKind::OutputDir {
+            problem: gmlg::error::OutputProblem::Exists,
+            ..
+        }
+    ));
+    assert!(!e.to_string().contains("--"), "{e}");
     std::fs::remove_dir_all(&d2).unwrap();
 }
 
@@ -262,8 +269,8 @@ fn bad_configurations_are_refused_before_work() {
 fn silo_angle_rises_from_low_to_high_friction() {
     // A small, robust version: the mean slope over the run at p_mu = 0.9 exceeds p_mu = 0.1.
     let mean_angle = |p_mu: f64| {
-        let cfg = gmlg::silo::SiloConfig::new(20, 500, 2);
-        let (_, s) = gmlg::silo::run_silo(&cfg, &rules(p_mu), &|_| {}).unwrap();
+        let cfg = gmlg::experiments::silo::SiloConfig::new(20, 500, 2);
+        let (_, s) = gmlg::experiments::silo::run_silo(&cfg, &rules(p_mu), &|_| {}).unwrap();
         assert!(s.len() > 10);
         s.iter().map(|x| x.angle).sum::<f64>() / s.len() as f64
     };
@@ -292,13 +299,13 @@ fn active_region_updating_is_bit_identical_to_full_updates() {
     assert_eq!(ha, hb);
     assert_eq!(a, b);
     // The silo too, under steady pouring.
-    let cfg = gmlg::silo::SiloConfig::new(16, 150, 3);
-    let (w1, s1) = gmlg::silo::run_silo(&cfg, &r, &|_| {}).unwrap();
-    let full = gmlg::silo::SiloConfig {
+    let cfg = gmlg::experiments::silo::SiloConfig::new(16, 150, 3);
+    let (w1, s1) = gmlg::experiments::silo::run_silo(&cfg, &r, &|_| {}).unwrap();
+    let full = gmlg::experiments::silo::SiloConfig {
         full_updates: true,
         ..cfg
     };
-    let (w2, s2) = gmlg::silo::run_silo(&full, &r, &|_| {}).unwrap();
+    let (w2, s2) = gmlg::experiments::silo::run_silo(&full, &r, &|_| {}).unwrap();
     assert!(!s1.is_empty());
     assert_eq!(w1.state_hash(), w2.state_hash());
     assert_eq!(format!("{s1:?}"), format!("{s2:?}"));
@@ -310,7 +317,7 @@ fn auto_warmup(
     size: usize,
     series: impl Iterator<Item = (u64, u64)>,
 ) -> Result<Option<u64>, String> {
-    let mut st = gmlg::driver::DriverState::default();
+    let mut st = gmlg::experiments::driver::DriverState::default();
     for (g, (m, o)) in series.enumerate() {
         if st.auto_grain(size, m, o).map_err(|e| e.to_string())? {
             return Ok(Some(g as u64 + 1));
@@ -340,7 +347,7 @@ fn rising(start: f64, rate: f64, drop: u64, every: u64) -> impl Iterator<Item = 
 
 #[test]
 fn auto_warmup_rejects_a_rising_pile_even_with_big_avalanches() {
-    use gmlg::driver::{AUTO_MAX_WINDOWS, auto_span, auto_window};
+    use gmlg::experiments::warmup::{AUTO_MAX_WINDOWS, auto_span, auto_window};
     // L = 24 (w = 120): a pile of ~1800 keeping 0.15 of every grain (85% leave), with an
     // avalanche of 150 grains (8% of the pile) every 2000: it still grows by 0.075 grains per
     // grain. Consecutive windows differ by ~1% of the mass, so the old "two windows within 2%"
@@ -380,7 +387,7 @@ fn auto_warmup_rejects_a_rising_pile_even_with_big_avalanches() {
 
 #[test]
 fn auto_warmup_accepts_a_stationary_sawtooth_of_large_avalanches() {
-    use gmlg::driver::{auto_span, auto_window};
+    use gmlg::experiments::warmup::{auto_span, auto_window};
     // The L = 48, p_g = 0.2 piles: the mass climbs by ~2000 grains (40% of the pile) over
     // ~2400 grains, then one avalanche sheds it. Stationary from the first grain: the
     // criterion must say so within a few windows of its span (the old criterion failed 7 of
@@ -407,7 +414,7 @@ fn auto_warmup_accepts_a_stationary_sawtooth_of_large_avalanches() {
 
 #[test]
 fn the_trend_test_on_window_statistics() {
-    use gmlg::driver::trend_test;
+    use gmlg::experiments::warmup::trend_test;
     // Flat and balanced: stationary.
     let t = trend_test(&[100.0; 10], &[100; 10], 100, 10).unwrap();
     assert!(t.stationary && t.drift.abs() < 1e-9 && (t.outflow_fraction - 1.0).abs() < 1e-12);
@@ -444,9 +451,9 @@ fn resume_during_the_auto_warmup_gives_the_same_grains_csv() {
             threads: 1,
         };
         let stop = AtomicBool::new(false);
-        let ck = resume.then(|| gmlg::driver::read_checkpoint(dir).unwrap());
+        let ck = resume.then(|| gmlg::experiments::checkpoint::read_checkpoint(dir).unwrap());
         if !resume {
-            gmlg::driver::prepare_out_dir(dir, true).unwrap();
+            gmlg::io::prepare_out_dir(dir, true, &gmlg::experiments::driver::OUTPUTS).unwrap();
         }
         let progress = |done: u64, _t: u64, warming: bool| {
             if stop_warm_at.is_some_and(|k| warming && done >= k) {
@@ -460,7 +467,8 @@ fn resume_during_the_auto_warmup_gives_the_same_grains_csv() {
     assert_eq!(a.lines().count(), 101);
     let t = sa.warmup_trend.expect("a trend test in run.json");
     assert!(t.stationary, "{t:?}");
-    let span = gmlg::driver::auto_span(10) as u64 * gmlg::driver::auto_window(10);
+    let span = gmlg::experiments::warmup::auto_span(10) as u64
+        * gmlg::experiments::warmup::auto_window(10);
     assert!(sa.warmup_grains >= span, "{}", sa.warmup_grains);
     // Interrupt in the middle of the span, then resume: the same warm-up, the same grains.
     let (sb, part) = go(&base.join("b"), Some(span / 2 + 37), false);
@@ -474,7 +482,8 @@ fn resume_during_the_auto_warmup_gives_the_same_grains_csv() {
 
 #[test]
 fn the_silo_drift_tells_a_rising_slope_from_steady_filling() {
-    use gmlg::silo::{SlopeSample, angles};
+    use gmlg::experiments::silo::angles;
+    use gmlg::io::silo::SlopeSample;
     let series = |f: &dyn Fn(usize) -> f64| -> Vec<SlopeSample> {
         (0..300)
             .map(|i| SlopeSample {

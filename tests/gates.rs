@@ -1,6 +1,9 @@
 //! The calibration gates on small piles: they run, and they tell a towering rule set apart.
 
-use gmlg::gates::{GateConfig, SiloGate, V1Judgement, run_gates};
+mod common;
+
+use gmlg::studies::criteria::V1Judgement;
+use gmlg::studies::gates::{GateConfig, SiloGate, run_gates};
 
 fn small() -> GateConfig {
     GateConfig {
@@ -13,16 +16,6 @@ fn small() -> GateConfig {
         seed: 2,
         silo: None,
     }
-}
-
-/// A fresh copy of `rules/` in a temporary directory named after `name`.
-fn rules_copy(name: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    for f in gmlg::ruleset::RULE_FILES {
-        std::fs::copy(format!("rules/{f}"), dir.join(f)).unwrap();
-    }
-    dir
 }
 
 #[test]
@@ -44,14 +37,12 @@ fn gates_run_on_the_builtin_rules() {
 
 #[test]
 fn the_any_one_support_of_the_first_draft_builds_towers() {
-    // MODEL.md §10: support by any one of SE, S, SW builds a tower at the drop point at
-    // p_mu ≥ 0.5; G1 must catch it.
-    let dir = rules_copy("gmlg-gates");
-    std::fs::write(
-        dir.join("support.rules"),
-        "family support\nsymmetry mirror\ncase any_one\n  when SE=firm\n  1 -> bulk\ncase below\n  when S=firm\n  1 -> bulk\ndefault loose\n",
-    )
-    .unwrap();
+    // Support by any one of SE, S, SW (docs/MODEL.md §10) builds a tower at the drop point
+    // at p_mu ≥ 0.5; G1 must catch it.
+    let dir = common::rule_set(
+        "gates-towers",
+        &[("support.rules", "support-any-one.rules")],
+    );
     let c = gmlg::ruleset::compile_dir(&dir).unwrap_or_else(|e| panic!("{e:?}"));
     let cfg = GateConfig {
         p_mu: vec![0.8],
@@ -68,8 +59,7 @@ fn the_any_one_support_of_the_first_draft_builds_towers() {
 #[test]
 fn the_silo_gate_judges_v1_on_silo_runs() {
     // G4 runs the silo of V1 beside the piles: one entry per p_mu, with a mean over the runs,
-    // and its verdict is V1's. The built-in rules' silo angle rises with p_mu (31° → 53° at
-    // W = 40, calibration round 9).
+    // and its verdict is V1's.
     let progress = std::sync::atomic::AtomicUsize::new(0);
     let cfg = GateConfig {
         sizes: vec![],
@@ -142,7 +132,7 @@ fn v1_judgement_reads_each_criterion() {
     let j = V1Judgement::of(&narrow);
     assert!(j.above && j.rising && !j.widening);
     // A gap that peaks in the middle and collapses at high friction is no widening, even
-    // when its last value is above its first (round 10's rules in steady filling).
+    // when its last value is above its first.
     let collapse = [
         (0.1, 30.0, 0.0),
         (0.5, 49.8, 2.9),
@@ -150,7 +140,7 @@ fn v1_judgement_reads_each_criterion() {
         (0.9, 58.0, 0.3),
     ];
     assert!(!V1Judgement::of(&collapse).widening);
-    // Noise of up to 1° between neighbours is allowed (the full reproduction of round 11).
+    // Noise of up to 1° between neighbours is allowed.
     let noisy = [
         (0.1, 30.2, -0.1),
         (0.3, 38.3, 1.3),
@@ -165,14 +155,7 @@ fn v1_judgement_reads_each_criterion() {
 fn g1_fails_when_an_avalanche_never_comes_to_rest() {
     // A floor that sends every mover back and no friction (p_mu = 0): the first grain bounces
     // for ever, so every grain runs into the cap. G1 must count them and fail.
-    let dir = rules_copy("gmlg-gates-bounce");
-    let bond = std::fs::read_to_string("rules/bond.rules").unwrap();
-    assert_eq!(bond.matches("  1 -> R W").count(), 1);
-    std::fs::write(
-        dir.join("bond.rules"),
-        bond.replace("  1 -> R W", "  1 -> A W"),
-    )
-    .unwrap();
+    let dir = common::rule_set("gates-bounce", &[("bond.rules", "bond-wall-reflect.rules")]);
     let c = gmlg::ruleset::compile_dir(&dir).unwrap_or_else(|e| panic!("{e:?}"));
     let cfg = GateConfig {
         p_mu: vec![0.0],
@@ -197,7 +180,7 @@ fn g1_fails_when_an_avalanche_never_comes_to_rest() {
 
 #[test]
 fn the_drift_note_names_the_silos_still_steepening() {
-    use gmlg::gates::drift_note;
+    use gmlg::studies::criteria::drift_note;
     assert_eq!(drift_note(&[(0.1, 0.5), (0.5, -4.3), (0.9, 1.9)]), "");
     let n = drift_note(&[(0.1, 0.5), (0.7, 7.04), (0.9, 6.0)]);
     assert!(
@@ -210,7 +193,7 @@ fn the_drift_note_names_the_silos_still_steepening() {
 
 #[test]
 fn v5_is_reproduced_only_where_the_stretched_exponential_fits() {
-    use gmlg::reproduce::v5_verdict;
+    use gmlg::studies::criteria::v5_verdict;
     // The paper's c = 2.0 ± 0.2 from a fit that holds.
     assert_eq!(v5_verdict(2.1, 0.1, 1.2), "reproduced");
     // The same c from a fit that does not describe the data (the round-11 lead W5 gave

@@ -1,12 +1,14 @@
 //! Recording and replay: MCAP round trip against the simulation, selection, exact replay
 //! from key frames, refusals, damaged files, the committed sample, PNG pixels, Rerun decoding.
 
-use gmlg::pile::{Pile, PileConfig};
+use gmlg::error::RecordingProblem;
+use gmlg::experiments::pile::{Pile, PileConfig};
 use gmlg::record::mcap_out::{McapSink, StateMsg, TOPIC_EVENTS, TOPIC_METRICS, TOPIC_STATE};
+use gmlg::record::observer::Observer;
 use gmlg::record::png_out::PngSink;
+use gmlg::record::render::{RIM_COLOUR, RenderOptions, SOLID_COLOUR, node_colour, render_state};
 use gmlg::record::replay::{ReplayOptions, check_replayable, read, replay};
-use gmlg::record::{Event, Meta, Observer, Recorder, Selection, Sink, Snapshot};
-use gmlg::render::{RIM_COLOUR, RenderOptions, SOLID_COLOUR, node_colour, render_state};
+use gmlg::record::{Event, Meta, Recorder, Selection, Sink, Snapshot};
 use gmlg::{GmlgError, Params, Rules, StepStats, World};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -18,13 +20,6 @@ fn rules() -> Rules {
         p_g: 0.1,
     })
     .unwrap()
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("gmlg-record-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
 }
 
 /// Remembers the state before every update, to compare recordings with.
@@ -61,7 +56,7 @@ impl Observer for Both<'_> {
         self.0.after_step(w, st);
         self.1.after_step(w, st);
     }
-    fn grain_end(&mut self, w: &World, r: &gmlg::pile::GrainRecord) {
+    fn grain_end(&mut self, w: &World, r: &gmlg::io::grains::GrainRecord) {
         self.0.grain_end(w, r);
         self.1.grain_end(w, r);
     }
@@ -285,7 +280,7 @@ fn replay_refuses_other_rules_and_parameters() {
         p_g: 0.1,
     })
     .unwrap();
-    let e = check_replayable(&rec, &other).unwrap_err();
+    let e = check_replayable(&rec, &other).unwrap_err().to_string();
     assert!(e.contains("p_mu=0.34") && e.contains("p_mu=0.9"), "{e}");
     // Another rule set: the built-in rules with one extra comment line hash differently.
     let rdir = d.join("rules");
@@ -312,9 +307,17 @@ fn replay_refuses_other_rules_and_parameters() {
         &mut [],
         &|_, _| {},
     )
-    .unwrap_err()
-    .to_string();
-    assert!(e.contains("pass --rules DIR"), "{e}");
+    .unwrap_err();
+    assert!(
+        matches!(
+            e.kind(),
+            gmlg::ErrorKind::Recording {
+                problem: RecordingProblem::OtherRules { .. },
+                ..
+            }
+        ),
+        "{e}"
+    );
     // Without verification the recorded frames still render.
     let keep = Keep::default();
     let frames = keep.frames.clone();
@@ -406,10 +409,18 @@ fn damaged_and_foreign_files_give_clear_errors_never_panics() {
     let cut = d.join("cut.mcap");
     std::fs::write(&cut, &good[..good.len() * 2 / 3]).unwrap();
     let e = expect_err(&cut, false);
-    assert!(
-        e.contains("cut short") && e.contains("--allow-truncated"),
-        "{e}"
-    );
+    assert!(e.contains("cut short"), "{e}");
+    assert!(matches!(
+        read(&cut, false).unwrap_err().kind(),
+        gmlg::ErrorKind::Recording {
+            problem: RecordingProblem::Truncated(_),
+            ..
+        }
+    ));
+    // The command line says what to do about it.
+    let (c, _, err) = common::gmlg(&["replay", cut.to_str().unwrap()]);
+    assert_eq!(c, 1);
+    assert!(err.contains("--allow-truncated"), "{err}");
     let part = read(&cut, true).unwrap();
     assert!(part.truncated.is_some());
     assert_eq!(part.meta.experiment, "pile");
@@ -531,8 +542,14 @@ fn committed_sample_recording_stays_readable() {
             .unwrap();
             assert_eq!(sum.hashes_matched as usize, rec.metrics.len());
         }
-        // Rules or engine changed since: the refusal must say how to proceed.
-        Err(e) => assert!(e.contains("--no-verify"), "{e}"),
+        // Rules or engine changed since: the refusal says which (the CLI adds how to proceed).
+        Err(e) => assert!(
+            matches!(
+                e,
+                RecordingProblem::OtherRules { .. } | RecordingProblem::OtherEngine { .. }
+            ),
+            "{e}"
+        ),
     }
 }
 
@@ -553,10 +570,10 @@ fn png_of_a_tiny_lattice_has_the_right_size_and_colours() {
         arrows: true,
     };
     let img = render_state(w.width, w.height, &w.node, &w.hb, &opts);
-    let (ew, eh) = gmlg::render::image_size(4, 4, s);
+    let (ew, eh) = gmlg::record::render::image_size(4, 4, s);
     assert_eq!((img.width, img.height), (ew, eh));
     let at = |i: usize, j: usize, dx: f64, dy: f64| {
-        let (x, y) = gmlg::render::node_centre(i, j, s, img.height);
+        let (x, y) = gmlg::record::render::node_centre(i, j, s, img.height);
         img.pixel((x + dx) as u32, (y + dy) as u32)
     };
     // Discs shaded by count (off-centre, away from any arrow).
@@ -565,14 +582,14 @@ fn png_of_a_tiny_lattice_has_the_right_size_and_colours() {
     assert_ne!(node_colour(1, 0), node_colour(7, 0));
     // Walls grey; the rim line between column 2 and the sink column 3.
     assert_eq!(at(0, 2, 0.0, 0.0), SOLID_COLOUR);
-    let (x3, y3) = gmlg::render::node_centre(3, 1, s, img.height);
+    let (x3, y3) = gmlg::record::render::node_centre(3, 1, s, img.height);
     let rim_x = x3 - 3f64.sqrt() / 2.0 * s as f64 / 2.0;
     assert_eq!(img.pixel(rim_x as u32, y3 as u32), RIM_COLOUR);
     // The N mover's arrow points up from its node's centre.
-    assert_eq!(at(1, 3, 0.0, -3.0), gmlg::render::ARROW_COLOUR);
-    assert_ne!(at(1, 3, 0.0, 3.0), gmlg::render::ARROW_COLOUR);
+    assert_eq!(at(1, 3, 0.0, -3.0), gmlg::record::render::ARROW_COLOUR);
+    assert_ne!(at(1, 3, 0.0, 3.0), gmlg::record::render::ARROW_COLOUR);
     // Empty fluid nodes are background.
-    assert_eq!(at(2, 0, 0.0, 0.0), gmlg::render::BACKGROUND);
+    assert_eq!(at(2, 0, 0.0, 0.0), gmlg::record::render::BACKGROUND);
 
     // The PNG sink writes it with names that sort in time order.
     let d = tmp("png");
@@ -601,11 +618,8 @@ fn png_of_a_tiny_lattice_has_the_right_size_and_colours() {
             "frame_u000000000100.png"
         ]
     );
-    let dec = png::Decoder::new(std::io::BufReader::new(
-        std::fs::File::open(d.join(&names[0])).unwrap(),
-    ));
-    let info = dec.read_info().unwrap().info().clone();
-    assert_eq!((info.width, info.height), (ew, eh));
+    let img = image::open(d.join(&names[0])).unwrap();
+    assert_eq!((img.width(), img.height()), (ew, eh));
 }
 
 #[cfg(feature = "rerun")]
@@ -657,6 +671,7 @@ fn rrd_decodes_with_rerun_and_holds_the_entities() {
 
 mod common;
 use common::gmlg;
+use common::scratch as tmp;
 
 #[test]
 fn cli_records_a_pile_and_replays_converts_and_renders_it() {

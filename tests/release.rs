@@ -1,31 +1,13 @@
 //! `release D [D ...]` in the gravity family: one rest particle per listed direction.
 
 mod common;
-use common::gmlg;
-
-fn rules_with(edit: &dyn Fn(String) -> String, name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("gmlg-release-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    let src = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("rules");
-    for e in std::fs::read_dir(&src).unwrap() {
-        let p = e.unwrap().path();
-        if p.extension().is_some_and(|x| x == "rules") {
-            let mut text = std::fs::read_to_string(&p).unwrap();
-            if p.file_name().unwrap() == "gravity.rules" {
-                text = edit(text);
-            }
-            std::fs::write(d.join(p.file_name().unwrap()), text).unwrap();
-        }
-    }
-    d
-}
+use common::{gmlg, rule_set};
 
 #[test]
 fn release_of_two_directions_sends_two_particles() {
-    let d = rules_with(
-        &|t| t.replace("-> release SE | release SW", "-> release SE SW"),
-        "two",
+    let d = rule_set(
+        "release-two",
+        &[("gravity.rules", "gravity-release-both.rules")],
     );
     let s = d.to_str().unwrap();
     let (c, out, e) = gmlg(&["rules", "check", "--rules", s]);
@@ -67,9 +49,9 @@ fn release_of_two_directions_sends_two_particles() {
 
 #[test]
 fn release_refuses_a_repeated_direction() {
-    let d = rules_with(
-        &|t| t.replace("-> release SE | release SW", "-> release SE SE"),
-        "twice",
+    let d = rule_set(
+        "release-twice",
+        &[("gravity.rules", "gravity-release-repeated.rules")],
     );
     let (c, _, e) = gmlg(&["rules", "check", "--rules", d.to_str().unwrap()]);
     assert_ne!(c, 0);

@@ -1,70 +1,17 @@
-//! Support memory (`memory` in support.rules, docs/CALIBRATION.md round 8): a node's random
-//! support outcome is drawn when its support input changes (or while it is fluidized) and
-//! kept otherwise; without the line, runs are what they were before the lever existed.
+//! Support memory (`memory` in support.rules): a node's random support outcome is drawn when
+//! its support input changes (or while it is fluidized) and kept otherwise; without the line,
+//! runs are what they were before the lever existed.
 
 mod common;
-use common::gmlg;
-use gmlg::driver::{RunOptions, Warmup, run_pile};
-use gmlg::pile::{Pile, PileConfig};
+use common::{gmlg, rule_set, scratch as tmp};
+use gmlg::experiments::driver::{RunOptions, run_pile};
+use gmlg::experiments::pile::{Pile, PileConfig};
+use gmlg::io::run::Warmup;
 use gmlg::ruleset::lattice::NodeState;
 use gmlg::{Params, Rules, Stepper, World};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("gmlg-memory-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-/// A copy of `rules/` with `support.rules` replaced by `support`.
-fn rule_dir(name: &str, support: &str) -> PathBuf {
-    let d = tmp(name);
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("rules");
-    for e in std::fs::read_dir(&src).unwrap() {
-        let p = e.unwrap().path();
-        if p.extension().is_some_and(|x| x == "rules") {
-            std::fs::copy(&p, d.join(p.file_name().unwrap())).unwrap();
-        }
-    }
-    std::fs::write(d.join("support.rules"), support).unwrap();
-    d
-}
-
-fn default_support() -> String {
-    std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("rules/support.rules"))
-        .unwrap()
-}
-
-/// The support rules of rounds 2–9 (before round 10's fluidized pocket), kept in
-/// `docs/calib9/round9-support.rules`: the rules the pinned hashes below were made with.
-fn round9_support() -> String {
-    std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/calib9/round9-support.rules"),
-    )
-    .unwrap()
-}
-
-/// The default support rules with the perch holding with `hold` (else loose), plus `extra`
-/// lines before the first case (e.g. `memory`).
-fn perch_support(hold: &str, extra: &str) -> String {
-    let s = default_support();
-    let old = "  when undisturbed S=strong SE=firm SW=none\n  1 -> perched";
-    assert!(
-        s.contains(old),
-        "rules/support.rules changed: update this test"
-    );
-    let s = s.replace(
-        old,
-        &format!(
-            "  when undisturbed S=strong SE=firm SW=none\n  {hold} -> perched\n  1-({hold}) -> loose"
-        ),
-    );
-    let at = s.find("\ncase ").unwrap();
-    format!("{}\n{extra}\n{}", &s[..at], &s[at..])
-}
 
 fn fnv(path: &Path) -> String {
     format!(
@@ -73,43 +20,25 @@ fn fnv(path: &Path) -> String {
     )
 }
 
-/// `dir` with round 8's wall case back in `bond.rules` (a mover against solid geometry
-/// stops with p_mu, else bounces back), the rule the hashes below were made with; round 9
-/// made the wall always stop.
-fn with_round8_wall(dir: PathBuf) -> PathBuf {
-    let p = dir.join("bond.rules");
-    let s = std::fs::read_to_string(&p).unwrap();
-    let now = "  when M W\n  1 -> R W";
-    assert!(
-        s.contains(now),
-        "rules/bond.rules' wall case changed: update this test"
-    );
-    std::fs::write(
-        &p,
-        s.replace(now, "  when M W\n  p_mu   -> R W\n  1-p_mu -> A W"),
-    )
-    .unwrap();
-    dir
-}
-
 /// Without `memory`, runs are bit-identical to the engine before the lever: the hash of
-/// `grains.csv` below for the built-in rules of then (round 8's: round 9's support file and
-/// the wall case of then) was made with the main-branch binary of 2026-12-13 (commit
-/// 0219f13). Round 7's random-support V7hg (no memory) changed once, in round 11, when a
-/// random support outcome without memory began to be drawn from a number hashed by node
-/// (`MEMORY_REDRAW`, so that it can be updated incrementally) instead of from the update's
-/// stream in sweep order: its hash is pinned anew, the same with active-region and full
-/// updates.
+/// `grains.csv` below for a certain support with a perch and a wall that bounces movers back
+/// (`support-certain-perch.rules`, `bond-wall-bounce.rules`) was made by the engine before
+/// support memory existed. The random perch without memory (`support-random-perch.rules`)
+/// changed once, when a random support outcome without memory began to be drawn from a
+/// number hashed by node (`MEMORY_REDRAW`, so that it can be updated incrementally) instead
+/// of from the update's stream in sweep order: its hash is pinned anew, the same with
+/// active-region and full updates.
 #[test]
 fn without_memory_runs_are_unchanged() {
-    let v7hg = with_round8_wall(rule_dir(
+    let bounce = ("bond.rules", "bond-wall-bounce.rules");
+    let v7hg = rule_set(
         "v7hg",
-        &std::fs::read_to_string(
-            Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/calib7/V7hg-support.rules"),
-        )
-        .unwrap(),
-    ));
-    let round8 = with_round8_wall(rule_dir("round8", &round9_support()));
+        &[bounce, ("support.rules", "support-random-perch.rules")],
+    );
+    let round8 = rule_set(
+        "round8",
+        &[bounce, ("support.rules", "support-certain-perch.rules")],
+    );
     let out = tmp("off-out");
     let base = [
         "pile",
@@ -145,9 +74,9 @@ fn without_memory_runs_are_unchanged() {
     }
     // `memory` on a support table without random outcomes changes nothing either.
     let r = |dir: Option<&Path>| Rules::load(dir, Params::default()).unwrap();
-    let det = rule_dir(
+    let det = rule_set(
         "det-memory",
-        &round9_support().replacen("\ncase ", "\nmemory\n\ncase ", 1),
+        &[("support.rules", "support-certain-perch-memory.rules")],
     );
     assert_eq!(r(Some(&det)).support_memory(), 0);
     assert_eq!(r(Some(&v7hg)).support_memory(), 0);
@@ -156,7 +85,10 @@ fn without_memory_runs_are_unchanged() {
         let g: Vec<_> = (0..120).map(|_| p.drop_grain(rules).unwrap()).collect();
         (g, p.world.state_hash())
     };
-    let plain = rule_dir("det-plain", &round9_support());
+    let plain = rule_set(
+        "det-plain",
+        &[("support.rules", "support-certain-perch.rules")],
+    );
     assert_eq!(drop(&r(Some(&plain))), drop(&r(Some(&det))));
     for d in [v7hg, det, plain, out] {
         let _ = std::fs::remove_dir_all(d);
@@ -184,19 +116,22 @@ fn a_remembered_outcome_is_kept_while_the_inputs_stay_the_same() {
         p_g: 0.0,
     };
     let with = Rules::from_dir(
-        &rule_dir("keep-on", &perch_support("1/2+p_mu/2", "memory")),
+        &rule_set(
+            "keep-on",
+            &[("support.rules", "support-perch-half-memory.rules")],
+        ),
         params,
     )
     .unwrap();
     let without = Rules::from_dir(
-        &rule_dir("keep-off", &perch_support("1/2+p_mu/2", "")),
+        &rule_set("keep-off", &[("support.rules", "support-perch-half.rules")]),
         params,
     )
     .unwrap();
     let contacts = Rules::from_dir(
-        &rule_dir(
+        &rule_set(
             "keep-contacts",
-            &perch_support("1/2+p_mu/2", "memory contacts"),
+            &[("support.rules", "support-perch-half-memory-contacts.rules")],
         ),
         params,
     )
@@ -293,17 +228,10 @@ fn memory_run_checks(mode: &str) -> String {
         p_mu: 0.34,
         p_g: 0.2,
     };
-    // V7hg's random fluidized cases (redrawn while fluidized) and a random perch.
-    let mut s = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/calib7/V7hg-support.rules"),
-    )
-    .unwrap();
-    s = s.replace(
-        "  when undisturbed S=strong SE=firm SW=none,fbulk,fperched\n  1 -> perched",
-        "  when undisturbed S=strong SE=firm SW=none,fbulk,fperched\n  1/2+p_mu/2 -> perched\n  1/2-p_mu/2 -> loose",
-    );
-    let s = s.replacen("\ncase ", &format!("\n{mode}\n\ncase "), 1);
-    let rules = Rules::from_dir(&rule_dir(&format!("runs-{name}"), &s), params).unwrap();
+    // Random fluidized cases (redrawn while fluidized) and a random perch.
+    let support = format!("support-random-perch-{name}.rules");
+    let dir = rule_set(&format!("runs-{name}"), &[("support.rules", &support)]);
+    let rules = Rules::from_dir(&dir, params).unwrap();
     assert_ne!(rules.support_memory(), 0);
     let base = tmp(&format!("runs-out-{name}"));
     let a = run(&rules, &base.join("a"), 1, false, None, false);
@@ -329,7 +257,7 @@ fn memory_run_checks(mode: &str) -> String {
     // A checkpoint without them cannot be continued exactly: refused.
     json.as_object_mut().unwrap().remove("support_hex");
     std::fs::write(base.join("d/checkpoint.json"), json.to_string()).unwrap();
-    let c = gmlg::driver::read_checkpoint(&base.join("d")).unwrap();
+    let c = gmlg::experiments::checkpoint::read_checkpoint(&base.join("d")).unwrap();
     let opts = RunOptions {
         cfg: PileConfig::new(14, 7),
         grains: 150,
@@ -351,13 +279,13 @@ fn memory_run_checks(mode: &str) -> String {
     };
     assert!(e.to_string().contains("support memory"), "{e}");
     // The silo, active region against full updates.
-    let cfg = gmlg::silo::SiloConfig::new(16, 150, 3);
-    let (w1, s1) = gmlg::silo::run_silo(&cfg, &rules, &|_| {}).unwrap();
-    let full = gmlg::silo::SiloConfig {
+    let cfg = gmlg::experiments::silo::SiloConfig::new(16, 150, 3);
+    let (w1, s1) = gmlg::experiments::silo::run_silo(&cfg, &rules, &|_| {}).unwrap();
+    let full = gmlg::experiments::silo::SiloConfig {
         full_updates: true,
         ..cfg
     };
-    let (w2, s2) = gmlg::silo::run_silo(&full, &rules, &|_| {}).unwrap();
+    let (w2, s2) = gmlg::experiments::silo::run_silo(&full, &rules, &|_| {}).unwrap();
     assert_eq!(w1.state_hash(), w2.state_hash());
     assert_eq!(format!("{s1:?}"), format!("{s2:?}"));
     let _ = std::fs::remove_dir_all(base);
@@ -366,24 +294,42 @@ fn memory_run_checks(mode: &str) -> String {
 
 #[test]
 fn rules_check_accepts_memory_and_refuses_a_malformed_line() {
-    let ok = rule_dir("check-ok", &perch_support("1/2+p_mu/2", "memory"));
+    let ok = rule_set(
+        "check-ok",
+        &[("support.rules", "support-perch-half-memory.rules")],
+    );
     let (code, out, err) = gmlg(&["rules", "check", "--rules", ok.to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
     assert!(out.contains("support memory: `memory`"), "{out}");
-    let inputs = rule_dir("check-inputs", &perch_support("p_mu", "memory inputs"));
+    let inputs = rule_set(
+        "check-inputs",
+        &[("support.rules", "support-perch-pmu-memory-inputs.rules")],
+    );
     let (code, out, _) = gmlg(&["rules", "check", "--rules", inputs.to_str().unwrap()]);
     assert_eq!(code, 0);
     assert!(out.contains("`memory inputs`"), "{out}");
-    let text = perch_support("1/2+p_mu/2", "memory forever");
+    let text = std::fs::read_to_string(common::fixture(
+        "rules/support-perch-half-memory-unknown.rules",
+    ))
+    .unwrap();
     let line = text.lines().position(|l| l == "memory forever").unwrap() + 1;
-    let bad = rule_dir("check-bad", &text);
+    let bad = rule_set(
+        "check-bad",
+        &[("support.rules", "support-perch-half-memory-unknown.rules")],
+    );
     let (code, _, err) = gmlg(&["rules", "check", "--rules", bad.to_str().unwrap()]);
     assert_ne!(code, 0);
     let at = format!("support.rules:{line}:8: unknown memory mode 'forever'");
     assert!(err.contains(&at), "want {at} in: {err}");
-    let twice = perch_support("1/2+p_mu/2", "memory\nmemory");
+    let twice = std::fs::read_to_string(common::fixture(
+        "rules/support-perch-half-memory-twice.rules",
+    ))
+    .unwrap();
     let line2 = twice.lines().position(|l| l == "memory").unwrap() + 2;
-    let bad2 = rule_dir("check-twice", &twice);
+    let bad2 = rule_set(
+        "check-twice",
+        &[("support.rules", "support-perch-half-memory-twice.rules")],
+    );
     let (code, _, err) = gmlg(&["rules", "check", "--rules", bad2.to_str().unwrap()]);
     assert_ne!(code, 0);
     assert!(
@@ -395,8 +341,8 @@ fn rules_check_accepts_memory_and_refuses_a_malformed_line() {
     }
 }
 
-/// The built-in rules have a random support case without memory (round 11: the fluidized
-/// pocket holds with 1 - p_mu^2 in each update). Such a table runs as `MEMORY_REDRAW`: each
+/// A random support case without memory (the base fixture's fluidized pocket holds with
+/// 1 - p_mu^2 in each update of a disturbance). Such a table runs as `MEMORY_REDRAW`: each
 /// random outcome is drawn anew in every update from a number hashed from (seed, update,
 /// node), so the incremental support (active region) gives the full sweep's values, on any
 /// number of threads, and nothing is remembered (checkpoints and recordings need no support
@@ -404,10 +350,14 @@ fn rules_check_accepts_memory_and_refuses_a_malformed_line() {
 #[test]
 fn a_random_support_without_memory_redraws_by_node() {
     use gmlg::ruleset::tables::{MEMORY_OFF, MEMORY_REDRAW};
-    let rules = Rules::builtin(Params {
-        p_mu: 0.5,
-        ..Params::default()
-    })
+    let dir = rule_set("redraw", &[]);
+    let rules = Rules::from_dir(
+        &dir,
+        Params {
+            p_mu: 0.5,
+            ..Params::default()
+        },
+    )
     .unwrap();
     assert!(!rules.support_deterministic());
     assert_eq!(rules.support_memory(), MEMORY_OFF, "nothing to remember");
@@ -447,11 +397,15 @@ fn a_random_support_without_memory_redraws_by_node() {
 /// incremental memory path (active region).
 #[test]
 fn full_sweeps_of_a_redraw_table_give_the_memory_paths_values() {
-    let rules = Rules::builtin(Params {
-        p_mu: 0.5,
-        p_g: 0.1,
-        ..Params::default()
-    })
+    let dir = rule_set("redraw-sweeps", &[]);
+    let rules = Rules::from_dir(
+        &dir,
+        Params {
+            p_mu: 0.5,
+            p_g: 0.1,
+            ..Params::default()
+        },
+    )
     .unwrap();
     for width in [300, 40] {
         let mut hashes = Vec::new();

@@ -1,19 +1,15 @@
 //! Sweeps: plan, run, skip-complete, status, merge, bad input, `sweep local` against one task at a
 //! time, and a real Slurm (skipped when none is reachable; `scripts/slurm-local.sh up` makes one).
 
+mod common;
+use common::scratch;
+
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
 const GMLG: &str = env!("CARGO_BIN_EXE_gmlg");
-
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("gmlg-sweep-test-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 fn gmlg(args: &[&str]) -> Output {
     Command::new(GMLG)
@@ -202,7 +198,7 @@ fn plan_writes_only_a_deterministic_manifest() {
         ],
         2,
     );
-    assert!(e.contains("p_mu = 1.5"), "{e}");
+    assert!(e.contains("'1.5'") && e.contains("a probability"), "{e}");
     assert!(!d.join("e").exists());
     let _ = std::fs::remove_dir_all(d);
 }
@@ -425,7 +421,7 @@ fn local_equals_one_task_at_a_time_and_merges_byte_identically() {
     );
     // The group file is the runs' grains.csv with task, run, seed in front.
     let g = String::from_utf8(ma["pile/L8_pmu0.5/grains.csv"].clone()).unwrap();
-    let mut want = format!("task,run,seed,{}\n", gmlg::pile::GrainRecord::CSV_HEADER);
+    let mut want = format!("task,run,seed,{}\n", gmlg::io::grains::HEADER);
     let sw = gmlg::sweep::Sweep::load(&a).unwrap();
     for n in [2usize, 3] {
         let src = std::fs::read_to_string(a.join(format!("tasks/{n:04}/grains.csv"))).unwrap();
@@ -489,7 +485,7 @@ fn a_silo_sweep_runs_and_merges() {
     let a: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(d.join("tasks/0000/angle.json")).unwrap())
             .unwrap();
-    let bare = gmlg::silo::SiloConfig::new(10, 150, 1).height() as u64;
+    let bare = gmlg::experiments::silo::SiloConfig::new(10, 150, 1).height() as u64;
     assert_eq!(a["height"].as_u64(), Some(bare + 6), "{a}");
     ok(&["sweep", "merge", s(&d)]);
     let ang = std::fs::read_to_string(d.join("merged/silo/W10_pmu0.5/angles.csv")).unwrap();

@@ -2,7 +2,7 @@
 //! random selectors.
 
 use crate::engine::rng::Stream;
-use crate::error::GmlgError;
+use crate::error::{ErrorKind, GmlgError};
 use crate::ruleset::lattice::NODE_INPUTS;
 use crate::ruleset::tables::{DET, INVALID};
 use crate::ruleset::{FamilyTable, TableSet};
@@ -37,7 +37,7 @@ impl Params {
     pub fn validate(&self) -> Result<(), GmlgError> {
         for (name, value) in [("p_k", self.p_k), ("p_mu", self.p_mu), ("p_g", self.p_g)] {
             if !(0.0..=1.0).contains(&value) {
-                return Err(GmlgError::Probability { name, value });
+                return Err(ErrorKind::Probability { name, value }.into());
             }
         }
         Ok(())
@@ -201,7 +201,8 @@ impl Rules {
 
     /// Tables expanded and validated at run time from a rule directory.
     pub fn from_dir(dir: &Path, params: Params) -> Result<Rules, GmlgError> {
-        let c = crate::ruleset::compile_dir(dir).map_err(GmlgError::Rules)?;
+        let c =
+            crate::ruleset::compile_dir(dir).map_err(|e| GmlgError::from(ErrorKind::Rules(e)))?;
         Rules::new(c.tables, params)
     }
 

@@ -3,7 +3,7 @@
 
 use crate::engine::geometry::Geo;
 use crate::engine::rng::splitmix;
-use crate::error::GmlgError;
+use crate::error::{GmlgError, Setting};
 use crate::ruleset::lattice::*;
 
 /// Half-bond byte bit: the node is solid geometry (wall, floor).
@@ -18,14 +18,24 @@ pub const MAX_NODES: usize = 1 << 30;
 /// Bytes of memory per node a run needs (state, double buffer, bulk values, active-region copy).
 pub const BYTES_PER_NODE: f64 = 7.0;
 
-/// Refuse an experiment box too large for memory before any work, saying how much it would need.
-pub fn check_box_memory(what: &str, width: usize, height: usize) -> Result<(), GmlgError> {
+/// Refuse an experiment box too large for memory before any work, saying how much it would
+/// need: `setting` = `value` asks for a `width` × `height` box.
+pub fn check_box_memory(
+    setting: Setting,
+    value: impl std::fmt::Display,
+    width: usize,
+    height: usize,
+) -> Result<(), GmlgError> {
     let nodes = width as f64 * height as f64;
     if nodes > 2e8 {
-        return Err(GmlgError::Size(format!(
-            "{what} would hold {nodes:.2e} nodes and need about {:.1} GiB",
-            nodes * BYTES_PER_NODE / (1u64 << 30) as f64
-        )));
+        return Err(GmlgError::setting(
+            setting,
+            value,
+            format!(
+                "the box would hold {nodes:.2e} nodes and need about {:.1} GiB",
+                nodes * BYTES_PER_NODE / (1u64 << 30) as f64
+            ),
+        ));
     }
     Ok(())
 }
@@ -149,25 +159,34 @@ pub struct Totals {
 impl World {
     /// An empty lattice with no geometry.
     pub fn new(width: usize, height: usize, periodic: bool) -> Result<World, GmlgError> {
+        let dims = format!("{width}×{height}");
         if width < 2 || height < 2 {
-            return Err(GmlgError::Size(format!(
-                "{width}×{height}: both sides must be at least 2"
-            )));
+            return Err(GmlgError::setting(
+                Setting::Lattice,
+                dims,
+                "both sides must be at least 2",
+            ));
         }
         let n = width
             .checked_mul(height)
             .filter(|n| *n <= MAX_NODES)
             .ok_or_else(|| {
-                GmlgError::Size(format!(
-                    "{width}×{height} nodes would need {:.1} GiB; the limit is {} nodes",
-                    (width as f64 * height as f64 * BYTES_PER_NODE) / (1u64 << 30) as f64,
-                    MAX_NODES
-                ))
+                GmlgError::setting(
+                    Setting::Lattice,
+                    &dims,
+                    format!(
+                        "the nodes would need {:.1} GiB; the limit is {} nodes",
+                        (width as f64 * height as f64 * BYTES_PER_NODE) / (1u64 << 30) as f64,
+                        MAX_NODES
+                    ),
+                )
             })?;
         if periodic && !width.is_multiple_of(2) {
-            return Err(GmlgError::Size(format!(
-                "a periodic lattice needs an even width (got {width})"
-            )));
+            return Err(GmlgError::setting(
+                Setting::Lattice,
+                dims,
+                "a periodic lattice needs an even width",
+            ));
         }
         Ok(World {
             width,
@@ -187,9 +206,11 @@ impl World {
     pub fn closed_box(width: usize, height: usize) -> Result<World, GmlgError> {
         let mut w = World::new(width, height, false)?;
         if width < 3 || height < 3 {
-            return Err(GmlgError::Size(format!(
-                "{width}×{height}: a closed box needs at least 3×3"
-            )));
+            return Err(GmlgError::setting(
+                Setting::Lattice,
+                format!("{width}×{height}"),
+                "a closed box needs at least 3×3",
+            ));
         }
         for i in 0..width {
             for j in 0..height {
@@ -296,7 +317,7 @@ impl World {
     ) -> Result<World, GmlgError> {
         let mut w = World::new(width, height, periodic)?;
         if node.len() != w.node.len() || hb.len() != w.hb.len() {
-            return Err(GmlgError::Value(format!(
+            return Err(GmlgError::state(format!(
                 "{width}×{height} needs {} node and half-bond bytes, got {} and {}",
                 w.node.len(),
                 node.len(),
@@ -306,7 +327,7 @@ impl World {
         for (k, (&n, &h)) in node.iter().zip(&hb).enumerate() {
             let geom = h & GEOM;
             if geom == GEOM || (geom != 0 && (n != 0 || h & 0x3f != 0)) {
-                return Err(GmlgError::Value(format!(
+                return Err(GmlgError::state(format!(
                     "node ({}, {}): geometry byte {h:#04x} with node byte {n:#04x} is not a valid state",
                     k / height,
                     k % height
@@ -331,9 +352,12 @@ impl World {
         rest_density: f64,
         seed: u64,
     ) -> Result<(), GmlgError> {
-        for (name, v) in [("density", density), ("rest density", rest_density)] {
+        for (setting, v) in [
+            (Setting::Density, density),
+            (Setting::RestDensity, rest_density),
+        ] {
             if !(0.0..=1.0).contains(&v) {
-                return Err(GmlgError::Value(format!("{name} {v} is outside [0, 1]")));
+                return Err(GmlgError::setting(setting, v, "must lie in [0, 1]"));
             }
         }
         self.support.all_dirty = true;
@@ -365,5 +389,50 @@ impl World {
     /// Declare that `node`/`hb` were edited directly: the next update recomputes all support.
     pub fn invalidate(&mut self) {
         self.support.all_dirty = true;
+    }
+
+    /// Mass, movers and fluidized nodes of the lattice, in one pass.
+    pub fn activity(&self) -> (u64, u64, u64) {
+        let (mut mass, mut movers, mut fluid) = (0u64, 0u64, 0u64);
+        for (n, h) in self.node.iter().zip(&self.hb) {
+            mass += ((n & 0x7f).count_ones() + (h & 0x3f).count_ones()) as u64;
+            movers += (n & MOVERS).count_ones() as u64;
+            fluid += (n >> 7) as u64;
+        }
+        (mass, movers, fluid)
+    }
+
+    /// Mass and potential energy (sum of particle levels) of the lattice, in one pass.
+    pub fn mass_potential(&self) -> (u64, u64) {
+        let (mut mass, mut u) = (0u64, 0u64);
+        for (i, (col_n, col_h)) in self
+            .node
+            .chunks_exact(self.height)
+            .zip(self.hb.chunks_exact(self.height))
+            .enumerate()
+        {
+            // Level of row j in column i: 2j + (i mod 2).
+            let (mut m, mut mj) = (0u64, 0u64);
+            for (j, (n, h)) in col_n.iter().zip(col_h).enumerate() {
+                let c = ((n & 0x7f).count_ones() + (h & 0x3f).count_ones()) as u64;
+                m += c;
+                mj += c * j as u64;
+            }
+            mass += m;
+            u += 2 * mj + (i as u64 & 1) * m;
+        }
+        debug_assert_eq!(u, {
+            let mut v = 0;
+            for i in 0..self.width {
+                for j in 0..self.height {
+                    let k = self.idx(i, j);
+                    v += ((self.node[k] & 0x7f).count_ones() + (self.hb[k] & 0x3f).count_ones())
+                        as u64
+                        * self.level(i, j);
+                }
+            }
+            v
+        });
+        (mass, u)
     }
 }

@@ -11,9 +11,9 @@
 //! Log time is the update number in milliseconds (1 update = 1 ms), so Foxglove's timeline
 //! scrubs updates.
 
+use super::render::{RenderOptions, render_state};
 use super::{Event, Frame, Meta, Metrics, SCHEMA_VERSION, Sink};
 use crate::error::GmlgError;
-use crate::render::{RenderOptions, render_state};
 use base64::Engine as _;
 use std::collections::BTreeMap;
 use std::io::BufWriter;
@@ -139,10 +139,10 @@ pub struct McapSink {
 }
 
 fn err(path: &Path, e: impl std::fmt::Display) -> GmlgError {
-    GmlgError::Io {
-        context: format!("writing {}", path.display()),
-        source: std::io::Error::other(e.to_string()),
-    }
+    GmlgError::io(
+        format!("writing {}", path.display()),
+        std::io::Error::other(e.to_string()),
+    )
 }
 
 impl McapSink {
@@ -154,10 +154,8 @@ impl McapSink {
         every: u64,
         image: RenderOptions,
     ) -> Result<McapSink, GmlgError> {
-        let f = std::fs::File::create(path).map_err(|e| GmlgError::Io {
-            context: format!("--record {}: cannot create", path.display()),
-            source: e,
-        })?;
+        let f = std::fs::File::create(path)
+            .map_err(|e| GmlgError::io(format!("creating {}", path.display()), e))?;
         let mut w = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .profile("")

@@ -7,7 +7,10 @@
 //! selects what to keep and hands it to its [`Sink`]s.
 
 pub mod mcap_out;
+pub mod observer;
 pub mod png_out;
+pub mod read;
+pub mod render;
 pub mod replay;
 #[cfg(feature = "rerun")]
 pub mod rrd_out;
@@ -15,8 +18,9 @@ pub mod rrd_out;
 use crate::engine::rules::{Params, Rules};
 use crate::engine::step::StepStats;
 use crate::engine::world::{GEOM, SINK, SOLID, World};
-use crate::error::GmlgError;
-use crate::pile::GrainRecord;
+use crate::error::{GmlgError, Setting};
+use crate::io::grains::GrainRecord;
+use observer::Observer;
 
 /// Version of our message schema (state, metrics, events, metadata). A reader accepts every
 /// version up to its own.
@@ -24,25 +28,6 @@ pub const SCHEMA_VERSION: u32 = 1;
 
 /// Magic string of the metadata record.
 pub const MAGIC: &str = "gmlg-recording";
-
-/// What the experiment drivers report while they run. Every method has a no-op default.
-pub trait Observer {
-    /// A new grain starts (called before it is injected). `key`: its avalanche is a unit of
-    /// its own (the pile) rather than overlapping others (the silo's steady pouring).
-    fn grain_start(&mut self, _grain: u64, _key: bool) {}
-    /// A particle configuration was put on node (i, j) outside the update rules.
-    fn injected(&mut self, _w: &World, _i: usize, _j: usize) {}
-    /// The world is about to be updated.
-    fn before_step(&mut self, _w: &World) {}
-    /// The world was updated.
-    fn after_step(&mut self, _w: &World, _st: &StepStats) {}
-    /// The grain's avalanche ended.
-    fn grain_end(&mut self, _w: &World, _rec: &GrainRecord) {}
-}
-
-/// The observer that ignores everything.
-pub struct NoObserver;
-impl Observer for NoObserver {}
 
 /// A copy of the lattice state: enough to continue a run exactly.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -319,9 +304,13 @@ impl Default for Selection {
 
 impl Selection {
     /// Parse `A..B`, `A..` or `N` (one grain).
-    pub fn parse_grains(s: &str) -> Result<(u64, u64), String> {
+    pub fn parse_grains(s: &str) -> Result<(u64, u64), GmlgError> {
         let bad = || {
-            format!("--record-grains {s}: expected A..B (grains A to B-1 of grains.csv), A.. or N")
+            GmlgError::setting(
+                Setting::RecordGrains,
+                s,
+                "expected A..B (grains A to B-1 of grains.csv), A.. or N",
+            )
         };
         let num = |t: &str| t.trim().parse::<u64>().map_err(|_| bad());
         let (a, b) = match s.split_once("..") {
@@ -333,8 +322,10 @@ impl Selection {
             }
         };
         if b <= a {
-            return Err(format!(
-                "--record-grains {s}: the range is empty (B must exceed A)"
+            return Err(GmlgError::setting(
+                Setting::RecordGrains,
+                s,
+                "the range is empty (B must exceed A)",
             ));
         }
         Ok((a, b))
@@ -533,7 +524,7 @@ impl Recorder {
             self.after_step(&w, &st);
         }
         if w.node != end.node || w.hb != end.hb || w.update != end.update {
-            return Err(GmlgError::Value(format!(
+            return Err(GmlgError::run(format!(
                 "recording: the re-simulated avalanche of grain {:?} ended in another state than the run (update {})",
                 self.grain, end.update
             )));

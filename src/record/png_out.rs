@@ -1,9 +1,9 @@
 //! PNG frames: one picture per recorded frame, named `frame_u<update, 12 digits>.png` so that
 //! names sort in time order.
 
+use super::render::{RenderOptions, render_state, write_png};
 use super::{Frame, Sink};
-use crate::error::GmlgError;
-use crate::render::{RenderOptions, render_state, write_png};
+use crate::error::{ErrorKind, GmlgError, OutputProblem};
 use std::path::{Path, PathBuf};
 
 pub struct PngSink {
@@ -21,16 +21,17 @@ pub fn frame_name(update: u64) -> String {
 impl PngSink {
     /// Frames into `dir` (created if missing; refused if it is a file).
     pub fn create(dir: &Path, every: u64, opts: RenderOptions) -> Result<PngSink, GmlgError> {
+        let fail = |problem| -> GmlgError {
+            ErrorKind::OutputDir {
+                path: dir.to_path_buf(),
+                problem,
+            }
+            .into()
+        };
         if dir.exists() && !dir.is_dir() {
-            return Err(GmlgError::Value(format!(
-                "--png {}: is a file, not a directory",
-                dir.display()
-            )));
+            return Err(fail(OutputProblem::NotADirectory));
         }
-        std::fs::create_dir_all(dir).map_err(|e| GmlgError::Io {
-            context: format!("--png {}: cannot create", dir.display()),
-            source: e,
-        })?;
+        std::fs::create_dir_all(dir).map_err(|e| fail(OutputProblem::Create(e)))?;
         Ok(PngSink {
             dir: dir.to_path_buf(),
             every: every.max(1),

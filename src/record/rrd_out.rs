@@ -5,9 +5,9 @@
 //! the particle count), `/lattice/image` (the `--png` picture), `/metrics/<name>` (Scalars),
 //! `/events` (TextLog). Timelines: `update` and `grain`.
 
+use super::render::{RenderOptions, render_state};
 use super::{Event, Frame, Metrics, Sink, class};
 use crate::error::GmlgError;
-use crate::render::{RenderOptions, render_state};
 use std::path::{Path, PathBuf};
 
 /// Entity paths, as logged.
@@ -36,19 +36,17 @@ pub struct RrdSink {
 }
 
 fn err(path: &Path, e: impl std::fmt::Display) -> GmlgError {
-    GmlgError::Io {
-        context: format!("writing {}", path.display()),
-        source: std::io::Error::other(e.to_string()),
-    }
+    GmlgError::io(
+        format!("writing {}", path.display()),
+        std::io::Error::other(e.to_string()),
+    )
 }
 
 impl RrdSink {
     pub fn create(path: &Path, every: u64, image: RenderOptions) -> Result<RrdSink, GmlgError> {
         // Fail early and plainly on an unwritable path (rerun's own error is less direct).
-        std::fs::File::create(path).map_err(|e| GmlgError::Io {
-            context: format!("cannot create {}", path.display()),
-            source: e,
-        })?;
+        std::fs::File::create(path)
+            .map_err(|e| GmlgError::io(format!("creating {}", path.display()), e))?;
         let rec = rerun::RecordingStreamBuilder::new("gmlg")
             .save(path)
             .map_err(|e| err(path, e))?;

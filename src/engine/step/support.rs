@@ -638,8 +638,8 @@ pub fn restore_support(
     let g = Geo::of(w);
     let n = w.node.len();
     if bulk.len() != n || bulk.iter().any(|&b| b > B_LOOSE || b == 3) {
-        return Err(GmlgError::Value(
-            "saved support values are corrupt (wrong size or values)".into(),
+        return Err(GmlgError::state(
+            "saved support values are corrupt (wrong size or values)",
         ));
     }
     let mut last = vec![NO_INPUT; n];
@@ -649,7 +649,7 @@ pub fn restore_support(
             let k = i * g.h + j;
             let input = support_input(g, &w.node, &w.hb, &bulk[..], i, j);
             if input.is_none() != (bulk[k] == B_NONE) {
-                return Err(GmlgError::Value(format!(
+                return Err(GmlgError::state(format!(
                     "saved support values do not match the state at node ({i}, {j})"
                 )));
             }
@@ -669,9 +669,7 @@ pub fn restore_support(
     sp.loose = bulk.iter().filter(|&&b| b == B_LOOSE).count() as u64;
     sp.bulk = bulk;
     if draw.as_ref().is_some_and(|d| d.len() != n) {
-        return Err(GmlgError::Value(
-            "saved support draws have the wrong size".into(),
-        ));
+        return Err(GmlgError::state("saved support draws have the wrong size"));
     }
     sp.memory = SupportMemory {
         last,

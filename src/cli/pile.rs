@@ -1,0 +1,225 @@
+//! `gmlg pile`: the half-pile experiment into an output directory, with a progress bar,
+//! checkpoints and `--resume`.
+
+use super::args::{ParamArgs, RulesArg, at_least_one, threads};
+use super::fail::{DEFAULT, Flags, flagged};
+use super::record::{RecordArgs, finish};
+use super::{bar, pool};
+use anyhow::Result;
+use clap::Args;
+use gmlg::experiments::checkpoint::{Checkpoint, read_checkpoint};
+use gmlg::experiments::driver::{OPTIONS, OUTPUTS, RunOptions, run_pile, run_pile_observed};
+use gmlg::experiments::pile::{Pile, PileConfig};
+use gmlg::experiments::warmup::AUTO_CRITERION;
+use gmlg::io::run::{PileRequest, RunSummary, Warmup};
+use gmlg::{Params, Rules};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+/// The flags of `gmlg pile`.
+const PILE: Flags = Flags {
+    exists: "use --force to overwrite, or --resume to continue",
+    ..DEFAULT
+};
+
+#[derive(Args)]
+#[command(
+    after_help = "Outputs in --out DIR: grains.csv (one row per grain after warm-up: grain, mass, lifetime, \
+outflow, dissipated, potential, peak_movers, capped, lifetime_contact = lifetime minus the grain's free fall before \
+it first disturbed the pile), run.json (parameters, seed, rules hash, version, totals, \
+throughput), pile.png (the final pile). A checkpoint.json is written atomically every --checkpoint-every seconds and \
+on Ctrl-C; `gmlg pile --resume DIR` continues and gives exactly the grains.csv of an uninterrupted run."
+)]
+pub struct PileArgs {
+    /// L: support columns (the box also has a wall column and a sink column).
+    #[arg(long, default_value_t = 24)]
+    size: usize,
+    /// Grains to measure after the warm-up.
+    #[arg(long, default_value_t = 2000)]
+    grains: u64,
+    /// Warm-up before measuring: a number of grains, or `auto` (the criterion below).
+    #[arg(long, default_value = "auto", long_help = format!("Warm-up before measuring: a number of grains, or `auto`: {AUTO_CRITERION}."))]
+    warmup: Warmup,
+    /// Cap K on updates per grain; a grain that hits it is flagged in grains.csv and counted in run.json.
+    #[arg(long, default_value_t = 100_000, value_parser = at_least_one::<u64>)]
+    max_updates_per_grain: u64,
+    /// Seed of every random stream.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Worker threads (results do not depend on it; small piles run fastest on 1).
+    #[arg(long, default_value_t = 1, value_parser = threads)]
+    threads: usize,
+    /// Output directory.
+    #[arg(long, default_value = "pile-out")]
+    out: PathBuf,
+    /// Overwrite an existing output directory.
+    #[arg(long)]
+    force: bool,
+    /// Continue the interrupted run in DIR (all other settings come from its checkpoint).
+    #[arg(long, value_name = "DIR")]
+    resume: Option<PathBuf>,
+    /// Seconds between checkpoints.
+    #[arg(long, default_value_t = 180)]
+    checkpoint_every: u64,
+    /// Update the whole lattice every time instead of only the active region (identical
+    /// results, much slower; for benchmarks and checks).
+    #[arg(long)]
+    full_updates: bool,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+    #[command(flatten)]
+    params: ParamArgs,
+    #[command(flatten)]
+    rules: RulesArg,
+    #[command(flatten)]
+    rec: RecordArgs,
+}
+
+/// The options, rules and checkpoint of the run to continue in `dir`.
+fn resumed(a: &PileArgs, dir: &std::path::Path) -> Result<(RunOptions, Rules, Checkpoint)> {
+    let c = read_checkpoint(dir).map_err(flagged(&PILE))?;
+    let prev = PileRequest::read(&dir.join(OPTIONS)).map_err(flagged(&PILE))?;
+    let rules_arg = RulesArg {
+        rules: prev.rules.as_ref().map(PathBuf::from),
+    };
+    let rules = rules_arg.load(c.params)?;
+    let opts = RunOptions {
+        cfg: c.cfg.clone(),
+        grains: prev.grains,
+        warmup: prev.warmup,
+        out: dir.to_path_buf(),
+        checkpoint_every: Duration::from_secs(a.checkpoint_every),
+        rules_dir: rules_arg.rules,
+        threads: a.threads,
+    };
+    Ok((opts, rules, c))
+}
+
+/// The options and rules of a fresh run into `a.out` (checked, the directory prepared).
+fn fresh(a: &PileArgs) -> Result<(RunOptions, Rules)> {
+    let mut cfg = PileConfig::new(a.size, a.seed);
+    cfg.max_updates_per_grain = a.max_updates_per_grain;
+    cfg.full_updates = a.full_updates;
+    cfg.validate().map_err(flagged(&PILE))?;
+    let params: Params = a.params.params();
+    let rules = a.rules.load(params)?;
+    gmlg::io::prepare_out_dir(&a.out, a.force, &OUTPUTS).map_err(flagged(&PILE))?;
+    PileRequest {
+        grains: a.grains,
+        warmup: a.warmup,
+        rules: a.rules.dir().map(|p| p.display().to_string()),
+    }
+    .write(&a.out.join(OPTIONS))?;
+    let opts = RunOptions {
+        cfg,
+        grains: a.grains,
+        warmup: a.warmup,
+        out: a.out.clone(),
+        checkpoint_every: Duration::from_secs(a.checkpoint_every),
+        rules_dir: a.rules.rules.clone(),
+        threads: a.threads,
+    };
+    Ok((opts, rules))
+}
+
+pub fn run(a: PileArgs) -> Result<ExitCode> {
+    // Recording options are checked before the output directory is touched.
+    a.rec.check("pile")?;
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let s = stop.clone();
+        let _ = ctrlc::set_handler(move || s.store(true, Ordering::Relaxed));
+    }
+    let (opts, rules, resume) = match &a.resume {
+        Some(dir) => {
+            let (o, r, c) = resumed(&a, dir)?;
+            (o, r, Some(c))
+        }
+        None => {
+            let (o, r) = fresh(&a)?;
+            (o, r, None)
+        }
+    };
+    let warm_total = if let Warmup::Grains(n) = opts.warmup {
+        n
+    } else {
+        0
+    };
+    let warm = bar(warm_total, a.quiet, "grains");
+    warm.set_prefix("warm-up");
+    let meas = std::sync::Mutex::new(None::<indicatif::ProgressBar>);
+    let progress = |done: u64, total: u64, warming: bool| {
+        if warming {
+            warm.set_position(done);
+        } else {
+            let mut m = meas.lock().expect("bar");
+            let b = m.get_or_insert_with(|| {
+                warm.finish_and_clear();
+                let b = bar(total, a.quiet, "grains");
+                b.set_prefix(format!("L={} measuring", opts.cfg.size));
+                b
+            });
+            b.set_position(done);
+        }
+    };
+    let box_world = Pile::new(opts.cfg.clone())?.world;
+    let mut rec = a.rec.recorder(
+        "pile",
+        &rules,
+        opts.rules_dir.as_deref(),
+        opts.cfg.seed,
+        &box_world,
+        !opts.cfg.full_updates,
+        serde_json::to_value(&opts.cfg)?,
+    )?;
+    let p = pool(Some(opts.threads));
+    let summary = p.install(|| match &mut rec {
+        Some(r) => run_pile_observed(&opts, &rules, resume, &stop, &progress, r),
+        None => run_pile(&opts, &rules, resume, &stop, &progress),
+    });
+    finish(rec, a.quiet)?;
+    if let Some(b) = meas.lock().expect("bar").as_ref() {
+        b.finish();
+    }
+    let summary = summary.map_err(flagged(&PILE))?;
+    if summary.interrupted {
+        eprintln!(
+            "interrupted: checkpoint written; continue with `gmlg pile --resume {}`",
+            opts.out.display()
+        );
+        return Ok(ExitCode::from(130));
+    }
+    report(&summary, &opts, a.quiet);
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The run's summary line, and a warning for grains that hit the cap.
+fn report(summary: &RunSummary, opts: &RunOptions, quiet: bool) {
+    let capped = summary.grains_capped + summary.warmup_capped;
+    if capped > 0 {
+        eprintln!(
+            "warning: {capped} grain(s) ({} of the warm-up, {} measured) hit the cap of {} updates: their avalanches never came to rest (a self-sustaining fluidized region)",
+            summary.warmup_capped, summary.grains_capped, summary.max_updates_per_grain
+        );
+    }
+    if !quiet {
+        println!(
+            "L={} {} grains measured after {} warm-up grains: {} capped ({} in the warm-up), outflow {}, final mass {}; {:.1} s, {:.1} grains/s, {:.0} updates/s -> {}",
+            summary.size,
+            summary.grains_measured,
+            summary.warmup_grains,
+            summary.grains_capped,
+            summary.warmup_capped,
+            summary.outflow_measured,
+            summary.mass_final,
+            summary.wall_seconds,
+            summary.grains_per_second,
+            summary.updates_per_second,
+            opts.out.display()
+        );
+    }
+}

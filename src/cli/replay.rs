@@ -1,0 +1,150 @@
+//! `gmlg replay`: a recording's summary, exact replay (re-simulation checked against every
+//! recorded state hash), PNG frames and conversion to Rerun.
+
+use super::fail::{DEFAULT, Failure, render, usage};
+use anyhow::{Context, Result};
+use clap::Args;
+use gmlg::GmlgError;
+use gmlg::Rules;
+use gmlg::record::Sink;
+use gmlg::record::render::RenderOptions;
+use gmlg::record::replay::{ReplayOptions, read, replay};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// A recording that cannot be read or replayed ends the command with exit code 1.
+fn failed(e: GmlgError) -> anyhow::Error {
+    Failure {
+        msg: render(&e, &DEFAULT),
+        code: 1,
+    }
+    .into()
+}
+
+#[derive(Args)]
+#[command(
+    after_help = "Without --png or --to, replay checks the recording: it re-simulates every recorded stretch from its \
+key frame with the recorded seed, parameters and rules, and compares the state hash of every recorded update (and every \
+recorded state byte for byte). It refuses, saying why, when the rules or the gmlg version differ from the recording's \
+(--no-verify renders the recorded frames only). --info only prints the summary.\n\nExamples:\n  \
+gmlg pile --size 48 --grains 3000 --record-min-lifetime 200 --record big.mcap\n  gmlg replay big.mcap --info\n  \
+gmlg replay big.mcap --to big.rrd && rerun big.rrd\n  gmlg replay big.mcap --grain 1234 --png frames/ --png-every 1"
+)]
+pub struct ReplayArgs {
+    /// A recording made with `--record FILE.mcap`.
+    file: PathBuf,
+    /// Print the summary only (parameters, selection, channels, grains, avalanches).
+    #[arg(long)]
+    info: bool,
+    /// Render PNG frames into DIR.
+    #[arg(long, value_name = "DIR")]
+    png: Option<PathBuf>,
+    /// A PNG frame every K updates (plus each stretch's first).
+    #[arg(long, value_name = "K", default_value_t = 1)]
+    png_every: u64,
+    /// Pixels per node spacing of the PNG frames.
+    #[arg(long, value_name = "S", default_value_t = 8)]
+    png_scale: u32,
+    /// Draw each node's net velocity as an arrow in the PNG frames.
+    #[arg(long)]
+    png_arrows: bool,
+    /// Convert to a Rerun recording FILE.rrd (open with `rerun FILE.rrd`).
+    #[arg(long, value_name = "FILE.rrd")]
+    to: Option<PathBuf>,
+    /// Frames for --to every K updates (default: the recording's --record-every).
+    #[arg(long, value_name = "K")]
+    every: Option<u64>,
+    /// Only the avalanche of grain N.
+    #[arg(long, value_name = "N")]
+    grain: Option<u64>,
+    /// Rule directory the recording was made with (default: its recorded --rules directory if
+    /// it still exists, else the built-in rules).
+    #[arg(long, value_name = "DIR")]
+    rules: Option<PathBuf>,
+    /// Do not re-simulate: use the recorded frames only (for recordings of other rules or
+    /// versions).
+    #[arg(long)]
+    no_verify: bool,
+    /// Replay what is readable of a file cut short (a run killed without warning).
+    #[arg(long)]
+    allow_truncated: bool,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+pub fn run(a: ReplayArgs) -> Result<ExitCode> {
+    let rec = read(&a.file, a.allow_truncated).map_err(failed)?;
+    print!("{}", rec.summary());
+    if a.info {
+        return Ok(ExitCode::SUCCESS);
+    }
+    let rules_dir = a.rules.clone().or_else(|| {
+        rec.meta
+            .rules_dir
+            .as_ref()
+            .map(PathBuf::from)
+            .filter(|p| p.is_dir())
+    });
+    let rules = Rules::load(rules_dir.as_deref(), rec.meta.params)
+        .with_context(|| "loading the rules for the replay".to_string())?;
+    let mut sinks: Vec<Box<dyn Sink>> = Vec::new();
+    if let Some(d) = &a.png {
+        sinks.push(Box::new(gmlg::record::png_out::PngSink::create(
+            d,
+            a.png_every.max(1),
+            RenderOptions {
+                scale: a.png_scale.max(2),
+                arrows: a.png_arrows,
+            },
+        )?));
+    }
+    if let Some(t) = &a.to {
+        if t.extension().and_then(|e| e.to_str()) != Some("rrd") {
+            return Err(usage(format!(
+                "--to {}: the file name must end in .rrd",
+                t.display()
+            )));
+        }
+        #[cfg(feature = "rerun")]
+        sinks.push(Box::new(gmlg::record::rrd_out::RrdSink::create(
+            t,
+            a.every.unwrap_or(rec.meta.selection.every).max(1),
+            RenderOptions {
+                scale: 4,
+                arrows: false,
+            },
+        )?));
+        #[cfg(not(feature = "rerun"))]
+        return Err(usage(format!(
+            "--to {}: this gmlg was built without the `rerun` feature",
+            t.display()
+        )));
+    }
+    let bar = super::bar(rec.metrics.len() as u64, a.quiet, "updates");
+    bar.set_prefix("replay");
+    let opts = ReplayOptions {
+        grain: a.grain,
+        verify: !a.no_verify,
+    };
+    let res = replay(&a.file, &rec, &rules, &opts, &mut sinks, &|done, _| {
+        bar.set_position(done)
+    });
+    bar.finish_and_clear();
+    let sum = res.map_err(failed)?;
+    if opts.verify {
+        println!(
+            "exact replay: {} stretch(es), {} updates re-simulated, {} recorded state hashes and {} recorded states matched",
+            sum.stretches, sum.simulated, sum.hashes_matched, sum.states_matched
+        );
+    } else {
+        println!(
+            "replayed the recorded frames only (--no-verify): {} frames",
+            sum.frames_out
+        );
+    }
+    for s in &mut sinks {
+        println!("wrote {}", s.finish()?);
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,78 @@
+//! The files of one run, each with its one reader and writer: `grains.csv` ([`grains`]),
+//! `slope.csv`, `angle.json` and the merged `angles.csv` ([`silo`]), `run.json` and
+//! `options.json` ([`run`]); and the file-system helpers they share (atomic writes, output
+//! directories). The merged layout of a sweep is `sweep::merged`'s.
+
+pub mod grains;
+pub mod run;
+pub mod silo;
+
+use crate::error::{ErrorKind, GmlgError, OutputProblem};
+use std::path::Path;
+
+/// The text of a file.
+pub fn read_text(path: &Path) -> Result<String, GmlgError> {
+    std::fs::read_to_string(path)
+        .map_err(|e| GmlgError::io(format!("reading {}", path.display()), e))
+}
+
+/// A JSON file as `T`; a malformed one is a [`ErrorKind::Format`] error naming the file.
+pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T, GmlgError> {
+    let text = read_text(path)?;
+    serde_json::from_str(&text).map_err(|e| GmlgError::format(path, e.line(), e.to_string()))
+}
+
+/// `v` as pretty JSON with every object's keys in sorted order (the shape of every JSON file
+/// gmlg writes, whatever the field order of the type).
+pub fn json_sorted<T: serde::Serialize>(v: &T) -> String {
+    let v = serde_json::to_value(v).expect("gmlg's output types serialize");
+    serde_json::to_string_pretty(&v).expect("a JSON value serializes")
+}
+
+/// Write a file atomically: a temporary name in the same directory, then rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), GmlgError> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, bytes)
+        .map_err(|e| GmlgError::io(format!("writing {}", tmp.display()), e))?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        GmlgError::io(
+            format!("renaming {} to {}", tmp.display(), path.display()),
+            e,
+        )
+    })
+}
+
+/// Write a file (not atomically: for files inside a directory that is itself renamed into
+/// place when complete).
+pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), GmlgError> {
+    std::fs::write(path, bytes).map_err(|e| GmlgError::io(format!("writing {}", path.display()), e))
+}
+
+/// Check an output directory before any work: refuse a file, an existing directory unless
+/// `overwrite`, or one that cannot be written; then remove the run's own files (`outputs`)
+/// from a directory being overwritten.
+pub fn prepare_out_dir(out: &Path, overwrite: bool, outputs: &[&str]) -> Result<(), GmlgError> {
+    let fail = |problem| -> GmlgError {
+        ErrorKind::OutputDir {
+            path: out.to_path_buf(),
+            problem,
+        }
+        .into()
+    };
+    if out.exists() {
+        if !out.is_dir() {
+            return Err(fail(OutputProblem::NotADirectory));
+        }
+        if !overwrite {
+            return Err(fail(OutputProblem::Exists));
+        }
+    }
+    std::fs::create_dir_all(out).map_err(|e| fail(OutputProblem::Create(e)))?;
+    let probe = out.join(".gmlg-write-test");
+    std::fs::write(&probe, b"").map_err(|e| fail(OutputProblem::NotWritable(e)))?;
+    let _ = std::fs::remove_file(probe);
+    for f in outputs {
+        let _ = std::fs::remove_file(out.join(f));
+    }
+    Ok(())
+}

@@ -1,0 +1,424 @@
+//! Running the tasks of a sweep: each into `tasks/NNNN.tmp-PID/`, renamed to `tasks/NNNN/`
+//! when complete with a `done.json` marker; a lock file per running task; a failure recorded
+//! in `tasks/NNNN.failed.json`. A complete task does nothing when run again.
+
+use super::{Sweep, Task, TaskState, hex};
+use crate::engine::Rules;
+use crate::error::{ErrorKind, GmlgError};
+use crate::experiments::driver::{RunOptions, run_pile};
+use crate::experiments::silo::{run_silo, write_outputs};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+/// The completion marker of a task's directory.
+pub const DONE: &str = "done.json";
+/// The task line and sweep id, in a task's directory.
+pub const TASK: &str = "task.json";
+
+/// The completion marker `tasks/NNNN/done.json`.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct DoneMarker {
+    pub sweep_id: String,
+    pub task: usize,
+    /// Hash of the canonical task line.
+    pub task_hash: String,
+    pub gmlg_version: String,
+    pub host: String,
+    pub pid: u32,
+    pub slurm_job: Option<String>,
+    pub finished_unix_ms: u64,
+    pub wall_seconds: f64,
+}
+
+/// The failure record `tasks/NNNN.failed.json`.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct FailedMarker {
+    pub sweep_id: String,
+    pub task: usize,
+    pub task_hash: String,
+    pub error: String,
+    pub host: String,
+    pub pid: u32,
+    pub slurm_job: Option<String>,
+    pub failed_unix_ms: u64,
+}
+
+/// The lock `tasks/NNNN.lock`, held while a task runs.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct LockInfo {
+    pub pid: u32,
+    pub host: String,
+    pub slurm_job: Option<String>,
+    pub started_unix_ms: u64,
+}
+
+impl LockInfo {
+    pub(crate) fn describe(&self) -> String {
+        match &self.slurm_job {
+            Some(j) => format!("pid {} on {}, Slurm job {}", self.pid, self.host, j),
+            None => format!("pid {} on {}", self.pid, self.host),
+        }
+    }
+}
+
+/// What [`Sweep::run_task`] did.
+#[derive(Clone, Debug, PartialEq)]
+pub enum TaskOutcome {
+    /// Ran and completed in this many seconds.
+    Ran(f64),
+    /// Was complete already; nothing done.
+    Skipped,
+}
+
+fn now_ms() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as u64)
+}
+
+/// This host's name.
+pub fn hostname() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .ok()
+        .map(|s| s.trim().to_string())
+        .filter(|s| !s.is_empty())
+        .or_else(|| std::env::var("HOSTNAME").ok())
+        .unwrap_or_else(|| "unknown".into())
+}
+
+/// The Slurm job this process runs in (`ARRAYJOB_TASK` for array tasks), if any.
+pub fn slurm_job() -> Option<String> {
+    match (
+        std::env::var("SLURM_ARRAY_JOB_ID"),
+        std::env::var("SLURM_ARRAY_TASK_ID"),
+    ) {
+        (Ok(a), Ok(t)) => Some(format!("{a}_{t}")),
+        _ => std::env::var("SLURM_JOB_ID").ok(),
+    }
+}
+
+/// Whether a process of this host lives (Linux: `/proc/PID`; elsewhere assumed alive).
+pub(crate) fn pid_alive(pid: u32) -> bool {
+    let proc = Path::new("/proc");
+    if !proc.join("self").exists() {
+        return true;
+    }
+    proc.join(pid.to_string()).exists()
+}
+
+/// Whether a lock's holder still runs: by pid on this host, by `squeue` for a Slurm job
+/// elsewhere, assumed alive otherwise.
+pub(crate) fn lock_live(l: &LockInfo) -> bool {
+    if l.host == hostname() {
+        return pid_alive(l.pid);
+    }
+    if let Some(j) = &l.slurm_job {
+        return match std::process::Command::new("squeue")
+            .args(["-h", "-j", j, "-o", "%T"])
+            .output()
+        {
+            Ok(o) => o.status.success() && !String::from_utf8_lossy(&o.stdout).trim().is_empty(),
+            Err(_) => true,
+        };
+    }
+    true
+}
+
+/// Removes the lock file when dropped.
+struct LockGuard(PathBuf);
+
+impl Drop for LockGuard {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
+impl Sweep {
+    fn take_lock(&self, n: usize) -> Result<LockGuard, GmlgError> {
+        let p = self.lock_path(n);
+        let info = LockInfo {
+            pid: std::process::id(),
+            host: hostname(),
+            slurm_job: slurm_job(),
+            started_unix_ms: now_ms(),
+        };
+        for _ in 0..2 {
+            match std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(&p)
+            {
+                Ok(mut f) => {
+                    use std::io::Write;
+                    f.write_all(serde_json::to_string(&info).expect("lock").as_bytes())
+                        .map_err(|e| GmlgError::io(format!("writing {}", p.display()), e))?;
+                    return Ok(LockGuard(p));
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    match super::read_json_opt::<LockInfo>(&p) {
+                        Some(l) if lock_live(&l) => {
+                            return Err(ErrorKind::Busy {
+                                task: n,
+                                holder: l.describe(),
+                                lock: p.clone(),
+                            }
+                            .into());
+                        }
+                        // A dead holder (or a lock being written this instant: then the
+                        // second attempt finds it complete and live).
+                        Some(_) => {
+                            let _ = std::fs::remove_file(&p);
+                        }
+                        None => std::thread::sleep(Duration::from_millis(50)),
+                    }
+                }
+                Err(e) => return Err(GmlgError::io(format!("creating {}", p.display()), e)),
+            }
+        }
+        Err(ErrorKind::Busy {
+            task: n,
+            holder: "unreadable lock".into(),
+            lock: p,
+        }
+        .into())
+    }
+
+    /// Run task `n` into `tasks/NNNN/` unless it is complete. `on_grain` is called once per
+    /// measured (pile) or poured (silo) grain. A failure is recorded in `tasks/NNNN.failed.json`.
+    pub fn run_task(
+        &self,
+        n: usize,
+        on_grain: &(dyn Fn() + Sync),
+    ) -> Result<TaskOutcome, GmlgError> {
+        self.check_index(n)?;
+        match self.done_state(n) {
+            Ok(true) => return Ok(TaskOutcome::Skipped),
+            Err(why) => return Err(GmlgError::input(self.task_dir(n), why)),
+            Ok(false) => {}
+        }
+        let tasks = self.dir.join("tasks");
+        std::fs::create_dir_all(&tasks)
+            .map_err(|e| GmlgError::io(format!("creating {}", tasks.display()), e))?;
+        let _lock = self.take_lock(n)?;
+        // Someone may have finished it between the check and the lock.
+        if let Ok(true) = self.done_state(n) {
+            return Ok(TaskOutcome::Skipped);
+        }
+        // We hold the lock: every other tmp dir of this task is a leftover.
+        let prefix = format!("{n:04}.tmp-");
+        if let Ok(rd) = std::fs::read_dir(&tasks) {
+            for e in rd.flatten() {
+                if e.file_name().to_string_lossy().starts_with(&prefix) {
+                    let _ = std::fs::remove_dir_all(e.path());
+                }
+            }
+        }
+        let tmp = tasks.join(format!("{prefix}{}", std::process::id()));
+        let t0 = Instant::now();
+        let result = self.execute(n, &tmp, on_grain).and_then(|()| {
+            let secs = t0.elapsed().as_secs_f64();
+            let marker = DoneMarker {
+                sweep_id: self.header.sweep_id.clone(),
+                task: n,
+                task_hash: self.task_hash(n),
+                gmlg_version: crate::VERSION.into(),
+                host: hostname(),
+                pid: std::process::id(),
+                slurm_job: slurm_job(),
+                finished_unix_ms: now_ms(),
+                wall_seconds: secs,
+            };
+            crate::io::write_atomic(
+                &tmp.join(DONE),
+                serde_json::to_string_pretty(&marker)
+                    .expect("marker")
+                    .as_bytes(),
+            )?;
+            let fin = self.task_dir(n);
+            if fin.exists() {
+                // Incomplete output of an earlier attempt (no valid done.json).
+                std::fs::remove_dir_all(&fin)
+                    .map_err(|e| GmlgError::io(format!("removing {}", fin.display()), e))?;
+            }
+            std::fs::rename(&tmp, &fin).map_err(|e| {
+                GmlgError::io(
+                    format!("renaming {} to {}", tmp.display(), fin.display()),
+                    e,
+                )
+            })?;
+            Ok(secs)
+        });
+        match result {
+            Ok(secs) => {
+                let _ = std::fs::remove_file(self.failed_path(n));
+                Ok(TaskOutcome::Ran(secs))
+            }
+            Err(e) => {
+                let _ = std::fs::remove_dir_all(&tmp);
+                let msg = e.to_string();
+                let f = FailedMarker {
+                    sweep_id: self.header.sweep_id.clone(),
+                    task: n,
+                    task_hash: self.task_hash(n),
+                    error: msg.clone(),
+                    host: hostname(),
+                    pid: std::process::id(),
+                    slurm_job: slurm_job(),
+                    failed_unix_ms: now_ms(),
+                };
+                let _ = crate::io::write_atomic(
+                    &self.failed_path(n),
+                    serde_json::to_string_pretty(&f).expect("failed").as_bytes(),
+                );
+                Err(ErrorKind::TaskFailed { task: n, msg }.into())
+            }
+        }
+    }
+
+    /// Run task `n` into the empty directory `out`.
+    fn execute(&self, n: usize, out: &Path, on_grain: &(dyn Fn() + Sync)) -> Result<(), GmlgError> {
+        let task = &self.tasks[n];
+        std::fs::create_dir_all(out)
+            .map_err(|e| GmlgError::io(format!("creating {}", out.display()), e))?;
+        let rules_dir = self.header.rules_dir.as_ref().map(PathBuf::from);
+        let rules = Rules::load(rules_dir.as_deref(), task.params())?;
+        let rh = hex(rules.set.rules_hash());
+        if rh != self.header.rules_hash {
+            return Err(GmlgError::input(
+                self.dir.join(super::MANIFEST),
+                format!(
+                    "the sweep was planned with rules {} but this gmlg ({}) has rules {rh}: run it with the gmlg that planned it (version {})",
+                    self.header.rules_hash,
+                    crate::VERSION,
+                    self.header.gmlg_version
+                ),
+            ));
+        }
+        let info = serde_json::json!({
+            "sweep_id": self.header.sweep_id, "task": task,
+        });
+        crate::io::write_file(
+            &out.join(TASK),
+            serde_json::to_string_pretty(&info)
+                .expect("json")
+                .as_bytes(),
+        )?;
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .map_err(|e| GmlgError::io("starting a thread pool", std::io::Error::other(e)))?;
+        match task {
+            Task::Pile(t) => {
+                let opts = RunOptions {
+                    cfg: task.pile_config().expect("a pile"),
+                    grains: t.grains,
+                    warmup: t.warmup,
+                    out: out.to_path_buf(),
+                    checkpoint_every: Duration::from_secs(1 << 40),
+                    rules_dir,
+                    threads: 1,
+                };
+                let stop = AtomicBool::new(false);
+                pool.install(|| {
+                    let progress = |_d: u64, _t: u64, warming: bool| {
+                        if !warming {
+                            on_grain()
+                        }
+                    };
+                    run_pile(&opts, &rules, None, &stop, &progress)
+                })?;
+            }
+            Task::Silo(_) => {
+                let cfg = task.silo_config().expect("a silo");
+                let t0 = Instant::now();
+                let (w, samples) = pool.install(|| run_silo(&cfg, &rules, &|_| on_grain()))?;
+                write_outputs(out, &cfg, &rules, &w, &samples, t0.elapsed().as_secs_f64())?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Run every unfinished task here, `jobs` at once (each on one thread). Tasks that run
+    /// elsewhere are left alone. Returns the failures (task, error) and how many ran.
+    pub fn run_local(
+        &self,
+        jobs: usize,
+        on_grain: &(dyn Fn() + Sync),
+        on_task: &(dyn Fn(usize, &Result<TaskOutcome, GmlgError>) + Sync),
+    ) -> Result<LocalReport, GmlgError> {
+        let states = self.status();
+        self.check_foreign(&states)?;
+        let pending: Vec<usize> = states
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| matches!(s, TaskState::Missing | TaskState::Failed(_)))
+            .map(|(n, _)| n)
+            .collect();
+        let running_elsewhere = states
+            .iter()
+            .filter(|s| matches!(s, TaskState::Running(_)))
+            .count();
+        let next = AtomicUsize::new(0);
+        let results = std::sync::Mutex::new(Vec::new());
+        std::thread::scope(|sc| {
+            for _ in 0..jobs.max(1).min(pending.len().max(1)) {
+                sc.spawn(|| {
+                    loop {
+                        let i = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(&n) = pending.get(i) else { break };
+                        let r = self.run_task(n, on_grain);
+                        on_task(n, &r);
+                        results.lock().expect("results").push((n, r));
+                    }
+                });
+            }
+        });
+        let mut rep = LocalReport {
+            pending: pending.len(),
+            running_elsewhere,
+            ..Default::default()
+        };
+        let mut results = results.into_inner().expect("results");
+        results.sort_by_key(|(n, _)| *n);
+        for (n, r) in results {
+            match r {
+                Ok(TaskOutcome::Ran(_)) => rep.ran += 1,
+                Ok(TaskOutcome::Skipped) => rep.skipped += 1,
+                Err(e) => rep.failed.push((n, e.to_string())),
+            }
+        }
+        Ok(rep)
+    }
+
+    /// Total grains (measured, or poured) of the given tasks: the size of a progress bar.
+    pub fn grains_of(&self, tasks: &[usize]) -> u64 {
+        tasks.iter().map(|&n| self.tasks[n].grains()).sum()
+    }
+}
+
+/// What [`Sweep::run_local`] did.
+#[derive(Clone, Debug, Default)]
+pub struct LocalReport {
+    /// Unfinished tasks found at the start.
+    pub pending: usize,
+    pub ran: usize,
+    /// Finished by someone else meanwhile.
+    pub skipped: usize,
+    pub running_elsewhere: usize,
+    pub failed: Vec<(usize, String)>,
+}
+
+/// What [`Sweep::merge`] wrote.
+#[derive(Clone, Debug)]
+pub struct MergeReport {
+    pub dir: PathBuf,
+    pub tasks_merged: usize,
+    pub tasks: usize,
+    pub groups: usize,
+}
+
+/// Run task `n` of the sweep in `dir` (see [`Sweep::run_task`]).
+pub fn run_task(dir: &Path, n: usize) -> Result<TaskOutcome, GmlgError> {
+    Sweep::load(dir)?.run_task(n, &|| {})
+}
