@@ -32,6 +32,9 @@ fn main() {
     let dir = Path::new("rules");
     println!("cargo:rerun-if-changed=rules");
     println!("cargo:rerun-if-changed=src/ruleset");
+    // The library, unlike this script, has serde: src/ruleset/audit.rs derives its dump
+    // rows' serialization under this cfg (declared in Cargo.toml's [lints]).
+    println!("cargo:rustc-cfg=gmlg_library");
     let mut sources = Vec::new();
     for name in ruleset::RULE_FILES {
         let p = dir.join(name);

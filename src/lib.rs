@@ -4,7 +4,6 @@
 //! selectors, in parallel and bit-identically for a seed whatever the number of threads.
 
 pub mod analyze;
-pub mod audit;
 pub mod bench;
 pub mod builtin;
 pub mod driver;

@@ -3,7 +3,7 @@
 use crate::{ParamArgs, load_rules, usage};
 use anyhow::Result;
 use clap::Subcommand;
-use gmlg::audit::*;
+use gmlg::ruleset::audit::*;
 use gmlg::ruleset::describe_outcome;
 use gmlg::ruleset::lattice::*;
 use gmlg::ruleset::{Compiled, FamilyKind, compile_dir};

@@ -170,12 +170,6 @@ impl Sym {
         }
         o
     }
-    pub fn state(self, s: NodeState) -> NodeState {
-        NodeState::new(
-            self.bits(s.node & MOVERS) | (s.node & CENTRE),
-            self.bits(s.hb),
-        )
-    }
     /// The full dihedral group D6 (6 rotations × mirror).
     pub fn d6() -> Vec<Sym> {
         let mut v = Vec::new();

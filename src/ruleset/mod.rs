@@ -3,17 +3,26 @@
 //! This module depends on `std` only and is compiled twice: into `build.rs` (which turns
 //! `rules/` into static tables) and into the library (which audits rule sets and loads
 //! edited ones at run time). Both therefore produce the same tables from the same files.
+//! (The one exception to `std` only: `audit`'s dump rows derive serde's `Serialize` in the
+//! library, under the `gmlg_library` cfg that build.rs sets for it.)
+//!
+//! The flow: `parse` reads a file into its syntax tree, `expand` expands it under its
+//! symmetries, validates it and encodes it (`tables` is the encoding, `lattice` and `poly`
+//! the quantities and exact probabilities both use); `compile` does this for a rule set's five
+//! files. `audit` holds the tools that draw, dump, diff and audit a compiled set.
 
 // Loops over the six directions index several arrays at once; an index reads clearest.
 #![allow(clippy::needless_range_loop)]
 
+pub mod audit;
 pub mod expand;
 pub mod lattice;
 pub mod parse;
 pub mod poly;
 pub mod tables;
 
-pub use expand::{ExpandedFamily, Provenance, describe_outcome};
+pub use expand::describe::describe_outcome;
+pub use expand::{ExpandedFamily, Provenance};
 pub use parse::{FamilyKind, RuleError, RuleFile};
 pub use tables::{FamilyTable, TableSet};
 
@@ -63,17 +72,16 @@ pub fn compile(sources: &[(String, Vec<u8>)]) -> Result<Compiled, Vec<RuleError>
         }
     }
     if sources.len() != 5 {
-        errors.push(RuleError {
-            path: "<rule set>".into(),
-            line: 1,
-            col: 1,
-            msg: format!(
+        errors.push(RuleError::new(
+            "<rule set>",
+            1,
+            1,
+            format!(
                 "a rule set has 5 files ({}), got {}",
                 RULE_FILES.join(", "),
                 sources.len()
             ),
-            source_line: String::new(),
-        });
+        ));
     }
     if !errors.is_empty() {
         return Err(errors);
@@ -90,33 +98,7 @@ pub fn compile(sources: &[(String, Vec<u8>)]) -> Result<Compiled, Vec<RuleError>
         return Err(errors);
     }
     let support = &files[4];
-    let persist = match &support.persist {
-        Some((p, text, loc)) => {
-            if let Err(pt) = p.check_nonneg() {
-                return Err(vec![support.err(
-                    *loc,
-                    format!(
-                        "persistence '{text}' is negative at p_k={}, p_mu={}, p_g={}",
-                        pt[0], pt[1], pt[2]
-                    ),
-                )]);
-            }
-            let q = poly::Poly::one()
-                .sub(p)
-                .map_err(|_| vec![support.err(*loc, "expression too large")])?;
-            if let Err(pt) = q.check_nonneg() {
-                return Err(vec![support.err(
-                    *loc,
-                    format!(
-                        "persistence '{text}' exceeds 1 at p_k={}, p_mu={}, p_g={}",
-                        pt[0], pt[1], pt[2]
-                    ),
-                )]);
-            }
-            enc.expr(p)
-        }
-        None => 0,
-    };
+    let persist = persist_expr(support, &mut enc).map_err(|e| vec![e])?;
     let mut it = expanded.iter().map(|x| x.table.clone());
     let mut next = || it.next().unwrap_or_default();
     let tables = TableSet {
@@ -141,6 +123,31 @@ pub fn compile(sources: &[(String, Vec<u8>)]) -> Result<Compiled, Vec<RuleError>
     })
 }
 
+/// The expression id of the support family's persistence (0 when it declares none), which
+/// must lie in [0, 1] for all parameter values.
+fn persist_expr(support: &RuleFile, enc: &mut expand::Encoder) -> Result<u32, RuleError> {
+    let Some((p, text, loc)) = &support.persist else {
+        return Ok(0);
+    };
+    let check = |v: &poly::Poly, what: &str| {
+        v.check_nonneg().map_err(|pt| {
+            support.err(
+                *loc,
+                format!(
+                    "persistence '{text}' {what} at p_k={}, p_mu={}, p_g={}",
+                    pt[0], pt[1], pt[2]
+                ),
+            )
+        })
+    };
+    check(p, "is negative")?;
+    let q = poly::Poly::one()
+        .sub(p)
+        .map_err(|_| support.err(*loc, "expression too large"))?;
+    check(&q, "exceeds 1")?;
+    Ok(enc.expr(p))
+}
+
 /// Read and compile a rule directory.
 pub fn compile_dir(dir: &std::path::Path) -> Result<Compiled, Vec<RuleError>> {
     let mut sources = Vec::new();
@@ -150,30 +157,14 @@ pub fn compile_dir(dir: &std::path::Path) -> Result<Compiled, Vec<RuleError>> {
         let shown = p.display().to_string();
         match std::fs::metadata(&p) {
             Ok(m) if m.len() as usize > parse::MAX_FILE_BYTES => {
-                errors.push(RuleError {
-                    path: shown,
-                    line: 1,
-                    col: 1,
-                    msg: format!(
-                        "file is {} bytes; rule files are limited to {} bytes",
-                        m.len(),
-                        parse::MAX_FILE_BYTES
-                    ),
-                    source_line: String::new(),
-                });
+                errors.push(RuleError::too_large(shown, m.len()));
                 continue;
             }
             _ => {}
         }
         match std::fs::read(&p) {
             Ok(b) => sources.push((shown, b)),
-            Err(e) => errors.push(RuleError {
-                path: shown,
-                line: 1,
-                col: 1,
-                msg: format!("cannot read: {e}"),
-                source_line: String::new(),
-            }),
+            Err(e) => errors.push(RuleError::new(shown, 1, 1, format!("cannot read: {e}"))),
         }
     }
     if !errors.is_empty() {

@@ -1,10 +1,13 @@
 //! Tools to audit and edit rule tables: node drawings, full dumps with provenance, diffs of
-//! two rule sets, and the audit of declared cases against the model's principles.
+//! two rule sets, and the audit of declared cases against the model's principles. They read
+//! a `Compiled` rule set only (`gmlg rules` prints what they give).
 
-use crate::ruleset::expand::{derive_elastic, derive_inelastic, describe_outcome, place};
-use crate::ruleset::lattice::*;
-use crate::ruleset::poly::{Poly, Rat};
-use crate::ruleset::{Compiled, FamilyKind};
+use super::expand::context_value;
+use super::expand::describe::{describe_context, describe_outcome};
+use super::expand::principles::{derive_elastic, derive_inelastic, place};
+use super::lattice::*;
+use super::poly::{Poly, Rat};
+use super::{Compiled, FamilyKind};
 
 /// Draw a node as an ASCII hexagon: movers as arrows on their direction, rest particles on
 /// their half-bonds as `o`, the centre in the middle (`(o)` occupied, `( )` free).
@@ -69,22 +72,20 @@ pub fn describe_input(c: &Compiled, kind: FamilyKind, i: usize) -> String {
     let f = &c.files[family_index(kind)];
     match kind {
         FamilyKind::Bond | FamilyKind::Support => {
-            crate::ruleset::expand::describe_input(kind, i, 0, &[])
+            super::expand::describe::describe_input(kind, i, 0, &[])
         }
         _ => {
-            let (ctx, s) = node_input(i);
-            let mut d = s.notation();
-            for (k, b) in f.context.iter().enumerate() {
-                d.push_str(if ctx & (1 << k) != 0 { " " } else { " !" });
-                d.push_str(CTX_NAMES[*b as usize]);
-            }
-            d
+            let (ci, s) = node_input(i);
+            let ctx = context_value(&f.context, ci);
+            s.notation() + &describe_context(ctx, &f.context)
         }
     }
 }
 
-/// One row of a dump: an (input, outcome) pair.
-#[derive(Clone, Debug, serde::Serialize)]
+/// One row of a dump: an (input, outcome) pair. (Serializable in the library only: build.rs,
+/// which compiles this module too, has no serde and does not set `gmlg_library`.)
+#[derive(Clone, Debug)]
+#[cfg_attr(gmlg_library, derive(serde::Serialize))]
 pub struct DumpRow {
     pub family: String,
     pub index: usize,
@@ -128,13 +129,7 @@ pub fn dump(c: &Compiled) -> Vec<DumpRow> {
                 (0, 0, 0)
             };
             // Group outcomes into branches exactly as the table encodes them.
-            let mut groups: Vec<(Poly, Vec<u32>)> = Vec::new();
-            for (o, p) in d {
-                match groups.iter_mut().find(|(q, _)| q == p) {
-                    Some(g) => g.1.push(*o),
-                    None => groups.push((p.clone(), vec![*o])),
-                }
-            }
+            let groups = super::expand::branches(d.iter().map(|(o, p)| (o, p)));
             for (b, (p, outs)) in groups.iter().enumerate() {
                 for o in outs {
                     rows.push(DumpRow {
@@ -174,21 +169,12 @@ pub fn diff(a: &Compiled, b: &Compiled) -> Vec<DiffEntry> {
     for (fi, kind) in FamilyKind::ALL.iter().enumerate() {
         let (xa, xb) = (&a.expanded[fi], &b.expanded[fi]);
         let n = xa.dists.len().max(xb.dists.len());
+        // Node families with different context lists are compared input by input in the
+        // first set's layout; other layouts are reported per input as well.
+        let same_layout = !kind.is_node() || a.files[fi].context == b.files[fi].context;
         for i in 0..n {
-            let ctx_a = if kind.is_node() {
-                Some(&a.files[fi].context)
-            } else {
-                None
-            };
-            let ctx_b = if kind.is_node() {
-                Some(&b.files[fi].context)
-            } else {
-                None
-            };
-            // Node families with different context lists are compared input by input in
-            // the first set's layout; other layouts are reported per input as well.
             let da = xa.dists.get(i).cloned().flatten().unwrap_or_default();
-            let db = if ctx_a == ctx_b {
+            let db = if same_layout {
                 xb.dists.get(i).cloned().flatten().unwrap_or_default()
             } else {
                 vec![]
