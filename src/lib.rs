@@ -11,7 +11,6 @@
 //! benchmarks).
 
 pub mod analysis;
-pub mod audit;
 pub mod engine;
 pub mod error;
 pub mod experiments;

@@ -4,7 +4,7 @@ use super::args::{ParamArgs, RulesArg};
 use super::fail::{Failure, usage};
 use anyhow::Result;
 use clap::Subcommand;
-use gmlg::audit::*;
+use gmlg::ruleset::audit::*;
 use gmlg::ruleset::describe_outcome;
 use gmlg::ruleset::lattice::*;
 use gmlg::ruleset::{Compiled, FamilyKind, compile_dir};
@@ -418,6 +418,28 @@ fn show(state: &str, s: ShowInput, params: &ParamArgs, rules: &RulesArg) -> Resu
     Ok(ExitCode::SUCCESS)
 }
 
+/// A dump row as JSON (the fields of `DumpRow`, in its order).
+fn dump_json(r: &DumpRow) -> serde_json::Value {
+    let mut m = serde_json::Map::new();
+    for (k, v) in [
+        ("family", serde_json::Value::from(r.family.clone())),
+        ("index", r.index.into()),
+        ("context", r.context.into()),
+        ("half_bonds", r.half_bonds.into()),
+        ("node", r.node.into()),
+        ("input", r.input.clone().into()),
+        ("outcome", r.outcome.clone().into()),
+        ("outcome_code", r.outcome_code.into()),
+        ("probability", r.probability.clone().into()),
+        ("branch", r.branch.into()),
+        ("case", r.case.clone().into()),
+        ("source", r.source.clone().into()),
+    ] {
+        m.insert(k.into(), v);
+    }
+    serde_json::Value::Object(m)
+}
+
 fn dump_cmd(
     format: DumpFormat,
     rules: Option<PathBuf>,
@@ -433,7 +455,10 @@ fn dump_cmd(
     use std::io::Write;
     let mut out = std::io::BufWriter::new(std::io::stdout().lock());
     match format {
-        DumpFormat::Json => serde_json::to_writer(&mut out, &rows)?,
+        DumpFormat::Json => {
+            let rows: Vec<serde_json::Value> = rows.iter().map(dump_json).collect();
+            serde_json::to_writer(&mut out, &rows)?
+        }
         DumpFormat::Markdown => {
             writeln!(
                 out,
