@@ -4,7 +4,7 @@
 
 use criterion::{Criterion, black_box, criterion_group, criterion_main};
 use gmlg::experiments::pile::{Pile, PileConfig};
-use gmlg::{Params, Rules, World, step};
+use gmlg::{Params, Rules, Stepper, World};
 
 fn gas_update(c: &mut Criterion) {
     let rules = Rules::builtin(Params::default()).unwrap();
@@ -18,8 +18,9 @@ fn gas_update(c: &mut Criterion) {
                 .unwrap();
             let mut w = World::new(n, n, true).unwrap();
             w.fill_random(0.2, 0.05, 1).unwrap();
+            let mut stepper = Stepper::new();
             g.bench_function(format!("{n}x{n} {threads} thread(s)"), |b| {
-                b.iter(|| pool.install(|| step(&mut w, &rules, 1)))
+                b.iter(|| pool.install(|| stepper.step(&mut w, &rules, 1)))
             });
         }
     }

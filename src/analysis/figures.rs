@@ -185,7 +185,7 @@ pub(crate) fn fig6_fig7_mass(
         }
     }
     rep.put(
-        "spectra".into(),
+        "spectra",
         json!({"p_mu": pick_pmu(gs, o.pmu_mass, 1), "per_size": spectra_json, "method": "rustfft of each run's mass series (one value per grain), mean removed, Hann window, |X_k|^2 / sum w^2, averaged over the runs of a size truncated to the shortest; peak = largest power above the 2 lowest bins, prominence = peak / median power"}),
     );
 
@@ -421,7 +421,7 @@ pub(crate) fn fig10_stretched(
                         format!("fewer than 5 droplet bins at L = {}", gr.size),
                     );
                     rep.put(
-                        "stretched_exponential".into(),
+                        "stretched_exponential",
                         json!({"skipped": "fewer than 5 droplet bins", "size": gr.size}),
                     );
                 }
@@ -481,7 +481,7 @@ pub(crate) fn fig10_stretched(
                         1,
                     )?;
                     rep.put(
-                        "stretched_exponential".into(),
+                        "stretched_exponential",
                         json!({"size": gr.size, "p_mu": p, "fit": f}),
                     );
                     rep.done(
@@ -595,7 +595,7 @@ pub(crate) fn fig12_dissipated(
                 1,
             )?;
             rep.put(
-                "dissipated".into(),
+                "dissipated",
                 json!({"p_mu": p, "power_law": fits, "note": "positive values only"}),
             );
             rep.done(

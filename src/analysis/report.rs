@@ -1,8 +1,7 @@
-//! An analysis run: the inputs' figures (CSV per curve, PNG per figure of the paper) and
-//! `analysis.json` with every fitted number, its uncertainty, fit range and method.
+//! The report an analysis writes: its options, the figures made or skipped, the notes and the
+//! values of `analysis.json`, and the helpers every figure shares.
 
-use super::figures;
-use super::inputs::{Group, Inputs, LifetimeFrom};
+use super::inputs::Group;
 use super::stats::{Binning, Density, default_power_law_range, fit_power_law, log_density};
 use crate::error::GmlgError;
 use serde_json::{Value, json};
@@ -56,19 +55,6 @@ impl AnalysisOptions {
             discrete: true,
         }
     }
-}
-
-/// What an analysis made.
-#[derive(Clone, Debug)]
-pub struct AnalysisSummary {
-    pub piles: usize,
-    pub groups: usize,
-    pub silos: usize,
-    /// Figures drawn.
-    pub figures: usize,
-    /// Figures skipped and other notes.
-    pub notes: Vec<String>,
-    pub out: PathBuf,
 }
 
 /// The report being written: its directory, the figures made or skipped, and the notes.
@@ -156,71 +142,4 @@ pub(crate) fn pick_pmu(gs: &[Group], target: f64, min_sizes: usize) -> Option<f6
 /// The groups at friction `p`.
 pub(crate) fn at_pmu<'a, 'b>(gs: &'b [Group<'a>], p: f64) -> Vec<&'b Group<'a>> {
     gs.iter().filter(|g| (g.p_mu - p).abs() < 1e-12).collect()
-}
-
-/// Analyse `inp` into `out` (created; existing files in it are overwritten): every figure
-/// the data allow, and `analysis.json`.
-pub fn analyze(
-    inp: &Inputs,
-    o: &AnalysisOptions,
-    out: &Path,
-) -> Result<AnalysisSummary, GmlgError> {
-    std::fs::create_dir_all(out)
-        .map_err(|e| GmlgError::io(format!("creating {}", out.display()), e))?;
-    let gs = inp.groups();
-    let mut rep = Report {
-        out,
-        figures: Default::default(),
-        notes: inp.notes.clone(),
-        json: Default::default(),
-    };
-    rep.put("gmlg_version", crate::VERSION.into());
-    rep.put("inputs", inp.sources.clone().into());
-    rep.put(
-        "lifetime_from",
-        match inp.lifetime_from {
-            LifetimeFrom::Contact => {
-                "contact: column lifetime_contact, updates from the first disturbance of the pile"
-            }
-            LifetimeFrom::Injection => {
-                "injection: column lifetime, updates from injection (MODEL.md §8)"
-            }
-        }
-        .into(),
-    );
-    rep.put(
-        "groups",
-        gs.iter()
-            .map(|g| json!({"size": g.size, "p_mu": g.p_mu, "runs": g.runs.len(), "grains": g.runs.iter().map(|r| r.mass.len()).sum::<usize>()}))
-            .collect::<Vec<_>>()
-            .into(),
-    );
-    rep.put(
-        "binning",
-        json!({"bins_per_decade": o.bins_per_decade, "integer_bins": true, "density": "count / (positive samples · number of integers in the bin); zeros skipped and counted", "centre": "geometric mean of the smallest and largest integer in the bin"}),
-    );
-    figures::fig4_angle(&mut rep, &inp.silos)?;
-    figures::fig6_fig7_mass(&mut rep, &gs, o)?;
-    figures::fig8_fig9_collapse(&mut rep, &gs, o)?;
-    figures::fig10_stretched(&mut rep, &gs, o)?;
-    figures::fig11_friction(&mut rep, &gs, o)?;
-    figures::fig12_dissipated(&mut rep, &gs, o)?;
-    let made = rep
-        .figures
-        .values()
-        .filter(|v| v.get("png").is_some())
-        .count();
-    rep.put("figures", Value::Object(rep.figures.clone()));
-    rep.put("notes", rep.notes.clone().into());
-    let text = serde_json::to_string_pretty(&Value::Object(std::mem::take(&mut rep.json)))
-        .expect("analysis.json serializes");
-    crate::io::write_atomic(&out.join("analysis.json"), text.as_bytes())?;
-    Ok(AnalysisSummary {
-        piles: inp.piles.len(),
-        groups: gs.len(),
-        silos: inp.silos.len(),
-        figures: made,
-        notes: rep.notes,
-        out: out.to_path_buf(),
-    })
 }

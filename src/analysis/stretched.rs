@@ -126,6 +126,7 @@ pub fn fit_stretched_exp(
     })
 }
 
+#[allow(clippy::needless_range_loop)] // the cofactor formula reads as matrix algebra
 fn invert3(m: [[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
     let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
         - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])

@@ -6,7 +6,7 @@ use super::fail::{DEFAULT, flagged};
 use anyhow::Result;
 use clap::Args;
 use gmlg::analysis::inputs::{Inputs, LifetimeFrom};
-use gmlg::analysis::report::{AnalysisOptions, analyze};
+use gmlg::analysis::{AnalysisOptions, analyze};
 use std::path::PathBuf;
 use std::process::ExitCode;
 

@@ -406,7 +406,7 @@ fn show(state: &str, s: ShowInput, params: &ParamArgs, rules: &RulesArg) -> Resu
             }
         }
         _ => {
-            let mut st = parse_state(&state).map_err(usage)?;
+            let mut st = parse_state(state).map_err(usage)?;
             if let Some(m) = blocked {
                 st.hb |= m;
             }

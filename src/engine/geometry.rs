@@ -2,8 +2,6 @@
 //! offset columns with vertical bonds, so the diagonal neighbours of column i lie half a row
 //! up or down depending on the parity of i.
 
-use crate::engine::world::World;
-
 /// Dimensions and wrap of a lattice: all a neighbour look-up needs.
 #[derive(Clone, Copy)]
 pub(crate) struct Geo {
@@ -13,14 +11,6 @@ pub(crate) struct Geo {
 }
 
 impl Geo {
-    pub(crate) fn of(w: &World) -> Geo {
-        Geo {
-            w: w.width,
-            h: w.height,
-            periodic: w.periodic,
-        }
-    }
-
     /// Neighbour of (i, j) in direction d, with periodic wrap; `None` off the lattice.
     #[inline(always)]
     pub(crate) fn nb(&self, i: usize, j: usize, d: usize) -> Option<(usize, usize)> {

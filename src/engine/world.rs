@@ -157,6 +157,15 @@ pub struct Totals {
 }
 
 impl World {
+    /// The lattice's dimensions and wrap, for neighbour look-ups.
+    pub(crate) fn geo(&self) -> Geo {
+        Geo {
+            w: self.width,
+            h: self.height,
+            periodic: self.periodic,
+        }
+    }
+
     /// An empty lattice with no geometry.
     pub fn new(width: usize, height: usize, periodic: bool) -> Result<World, GmlgError> {
         let dims = format!("{width}×{height}");
@@ -236,7 +245,7 @@ impl World {
     /// Neighbour of (i, j) in direction d, with periodic wrap; `None` off the lattice.
     #[inline]
     pub fn neighbour(&self, i: usize, j: usize, d: usize) -> Option<(usize, usize)> {
-        Geo::of(self).nb(i, j, d)
+        self.geo().nb(i, j, d)
     }
 
     pub fn set_solid(&mut self, i: usize, j: usize) {

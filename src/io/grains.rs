@@ -156,32 +156,18 @@ impl GrainsFile {
             if l.is_empty() {
                 continue;
             }
-            let f: Vec<&str> = l.split(',').collect();
-            if f.len() != ncol {
-                return Err(GmlgError::format(
-                    path,
-                    line,
-                    format!("{} fields, expected {ncol}", f.len()),
-                ));
-            }
+            let row = super::CsvRow::split(path, line, l, ncol)?;
             let key = if merged {
-                let bad = |k: usize| {
-                    GmlgError::format(
-                        path,
-                        line,
-                        format!("field {} '{}' is not a whole number", k + 1, f[k]),
-                    )
-                };
+                let whole = "a whole number";
                 Some(RunKey {
-                    task: f[0].parse().map_err(|_| bad(0))?,
-                    run: f[1].parse().map_err(|_| bad(1))?,
-                    seed: f[2].parse().map_err(|_| bad(2))?,
+                    task: row.parse(0, whole)?,
+                    run: row.parse(1, whole)?,
+                    seed: row.parse(2, whole)?,
                 })
             } else {
                 None
             };
-            let rec =
-                GrainRecord::parse(&f[lead..]).map_err(|m| GmlgError::format(path, line, m))?;
+            let rec = GrainRecord::parse(&row.fields[lead..]).map_err(|m| row.error(m))?;
             match out.runs.last_mut() {
                 Some(r) if r.key == key => r.grains.push(rec),
                 _ => out.runs.push(RunGrains {

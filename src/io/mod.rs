@@ -10,6 +10,49 @@ pub mod silo;
 use crate::error::{ErrorKind, GmlgError, OutputProblem};
 use std::path::Path;
 
+/// A row of a CSV file split into its fields; its errors name the file and the line.
+pub(crate) struct CsvRow<'a> {
+    path: &'a Path,
+    line: usize,
+    pub fields: Vec<&'a str>,
+}
+
+impl<'a> CsvRow<'a> {
+    /// Split `text` (line `line` of `path`), which must have `ncol` fields.
+    pub(crate) fn split(
+        path: &'a Path,
+        line: usize,
+        text: &'a str,
+        ncol: usize,
+    ) -> Result<Self, GmlgError> {
+        let fields: Vec<&str> = text.split(',').collect();
+        if fields.len() != ncol {
+            return Err(GmlgError::format(
+                path,
+                line,
+                format!("{} fields, expected {ncol}", fields.len()),
+            ));
+        }
+        Ok(CsvRow { path, line, fields })
+    }
+
+    /// Field `k` (from 0) parsed as a `T`, described as `what` in the error ("a number").
+    pub(crate) fn parse<T: std::str::FromStr>(&self, k: usize, what: &str) -> Result<T, GmlgError> {
+        self.fields[k].parse().map_err(|_| {
+            GmlgError::format(
+                self.path,
+                self.line,
+                format!("field {} '{}' is not {what}", k + 1, self.fields[k]),
+            )
+        })
+    }
+
+    /// An error at this row.
+    pub(crate) fn error(&self, msg: impl Into<String>) -> GmlgError {
+        GmlgError::format(self.path, self.line, msg)
+    }
+}
+
 /// The text of a file.
 pub fn read_text(path: &Path) -> Result<String, GmlgError> {
     std::fs::read_to_string(path)

@@ -185,22 +185,9 @@ pub fn read_angles(path: &Path) -> Result<Vec<AnglesRow>, GmlgError> {
         .enumerate()
         .map(|(i, l)| {
             let line = i + 2;
-            let f: Vec<&str> = l.split(',').collect();
-            if f.len() != ncol {
-                return Err(GmlgError::format(
-                    path,
-                    line,
-                    format!("{} fields, expected {ncol}", f.len()),
-                ));
-            }
-            let bad = |k: usize| {
-                GmlgError::format(
-                    path,
-                    line,
-                    format!("field {} '{}' is not a number", k + 1, f[k]),
-                )
-            };
-            let num = |k: usize| f[k].parse::<f64>().map_err(|_| bad(k));
+            let row = super::CsvRow::split(path, line, l, ncol)?;
+            let f = &row.fields;
+            let num = |k: usize| row.parse::<f64>(k, "a number");
             let angles = if f[3].is_empty() {
                 None
             } else {
@@ -209,7 +196,7 @@ pub fn read_angles(path: &Path) -> Result<Vec<AnglesRow>, GmlgError> {
                     repose_uncertainty: num(4)?,
                     marginal: num(5)?,
                     marginal_uncertainty: num(6)?,
-                    samples_used: f[7].parse().map_err(|_| bad(7))?,
+                    samples_used: row.parse(7, "a number")?,
                     drift: if ncol == 9 && !f[8].is_empty() {
                         Some(num(8)?)
                     } else {
@@ -218,9 +205,9 @@ pub fn read_angles(path: &Path) -> Result<Vec<AnglesRow>, GmlgError> {
                 })
             };
             Ok(AnglesRow {
-                task: f[0].parse().map_err(|_| bad(0))?,
-                run: f[1].parse().map_err(|_| bad(1))?,
-                seed: f[2].parse().map_err(|_| bad(2))?,
+                task: row.parse(0, "a number")?,
+                run: row.parse(1, "a number")?,
+                seed: row.parse(2, "a number")?,
                 angles,
             })
         })

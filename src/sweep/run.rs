@@ -409,15 +409,6 @@ pub struct LocalReport {
     pub failed: Vec<(usize, String)>,
 }
 
-/// What [`Sweep::merge`] wrote.
-#[derive(Clone, Debug)]
-pub struct MergeReport {
-    pub dir: PathBuf,
-    pub tasks_merged: usize,
-    pub tasks: usize,
-    pub groups: usize,
-}
-
 /// Run task `n` of the sweep in `dir` (see [`Sweep::run_task`]).
 pub fn run_task(dir: &Path, n: usize) -> Result<TaskOutcome, GmlgError> {
     Sweep::load(dir)?.run_task(n, &|| {})

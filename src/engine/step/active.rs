@@ -2,7 +2,7 @@
 //! fluidized nodes or loose rest particles, their neighbours, and a static ring around them),
 //! and the canonical order in which the node and bond stages visit nodes, with or without it.
 
-use super::support::B_LOOSE;
+use super::bulk::B_LOOSE;
 use crate::engine::geometry::Geo;
 use crate::engine::world::World;
 use crate::ruleset::lattice::CENTRE;

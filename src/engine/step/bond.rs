@@ -3,9 +3,9 @@
 //! next tile's first column go to a spill buffer, so no two tiles write the same byte.
 
 use super::active::{BLOCK, BlockMask, ON, tile_segments};
+use super::bulk::B_BULK;
 #[cfg(target_arch = "x86_64")]
 use super::simd;
-use super::support::B_BULK;
 use super::{Plan, TILE_COLS};
 use crate::engine::geometry::Geo;
 use crate::engine::rng::{Stream, stream};

@@ -3,7 +3,7 @@
 //! which nodes are visited does not matter, and (with memory) kept per node with the input
 //! of its last evaluation in the world's `SupportMemory`.
 
-use super::support::{B_LOOSE, B_NONE, BulkView, support_input};
+use super::bulk::{B_LOOSE, B_NONE, BulkView, support_input};
 use crate::engine::geometry::Geo;
 use crate::engine::rules::Rules;
 use crate::engine::world::{NO_INPUT, SupportMemory};

@@ -9,13 +9,15 @@
 
 mod active;
 mod bond;
+mod bulk;
 mod memory;
 mod node;
 #[cfg(target_arch = "x86_64")]
 mod simd;
 mod support;
 
-pub use support::{B_BULK, B_LOOSE, B_NONE, remembered_support, restore_support, support_now};
+pub use bulk::{B_BULK, B_LOOSE, B_NONE};
+pub use support::{remembered_support, restore_support, support_now};
 
 use crate::engine::geometry::Geo;
 use crate::engine::rules::Rules;
@@ -190,7 +192,7 @@ impl Stepper {
     pub fn step(&mut self, w: &mut World, rules: &Rules, seed: u64) -> StepStats {
         self.note_edits(w);
         self.ensure_support(w, rules, seed);
-        let g = Geo::of(w);
+        let g = w.geo();
         let region = self.active_region.then(|| self.region(w, g));
         self.prepare_buffers(w, g, region.as_ref());
         let tiles = g.w.div_ceil(TILE_COLS);

@@ -3,9 +3,9 @@
 //! in the canonical order, each tile with its own random stream.
 
 use super::active::{BlockMask, ON, RING, TRAVERSE, tile_segments};
+use super::bulk::B_BULK;
 #[cfg(target_arch = "x86_64")]
 use super::simd;
-use super::support::B_BULK;
 use super::{Plan, StageCounts, TILE_COLS};
 use crate::engine::geometry::Geo;
 use crate::engine::rng::{Stream, stream};

@@ -15,7 +15,7 @@
 
 use super::StageCounts;
 use super::bond::{BOND_APPLY, BondIn, ColPlan, TileOut};
-use super::support::B_BULK;
+use super::bulk::B_BULK;
 use crate::engine::geometry::Geo;
 use crate::engine::rules::Rules;
 use crate::engine::world::{GEOM, SOLID};
@@ -394,7 +394,7 @@ pub(super) unsafe fn support_sweep(
     }
     let t = unsafe { support_tables(rules, redraw.is_some()) };
     let mut lut = [0u8; 64];
-    lut[..16].copy_from_slice(&super::support::CLASS_LUT);
+    lut[..16].copy_from_slice(&super::bulk::CLASS_LUT);
     let lut = unsafe { _mm512_loadu_si512(lut.as_ptr() as *const _) };
     // Class of the nodes at `at..at + 64`: CLASS_LUT[solid | fluid << 1 | kind << 2].
     let class = |cells: &[u8], at: usize| unsafe {

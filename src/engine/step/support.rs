@@ -3,6 +3,7 @@
 //! support table. Full sweeps (row by row, by column strips in parallel, or AVX-512), the
 //! incremental sweep of the active region, and the world's support values kept current.
 
+use super::bulk::{B_LOOSE, B_NONE, BulkView, inner_support_index, support_input};
 use super::memory::{MemCtx, contact_key, memory_draw, support_mem, support_sweep_mem};
 #[cfg(target_arch = "x86_64")]
 use super::simd;
@@ -17,108 +18,6 @@ use crate::ruleset::tables::{DET, MEMORY_OFF, MEMORY_REDRAW};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU8, Ordering::Relaxed};
 use std::time::Instant;
-
-/// Value of the bulk array: not bulk and holding no rest particle.
-pub const B_NONE: u8 = 0;
-/// Holds rest particles but is not bulk (loose).
-pub const B_LOOSE: u8 = 4;
-/// Mask of the bulk kinds (1 bulk, 2 perched).
-pub const B_BULK: u8 = 3;
-
-/// Support class of a lower neighbour from (solid, fluid flag, bulk kind): index
-/// `solid | fluid << 1 | kind << 2` (see `lattice::CLASS_NAMES`).
-pub(super) const CLASS_LUT: [u8; 16] = {
-    let mut t = [0u8; 16];
-    let mut x = 0;
-    while x < 16 {
-        let (solid, f, kind) = (x & 1, ((x >> 1) & 1) as u8, x >> 2);
-        t[x] = if solid != 0 {
-            1
-        } else {
-            match kind {
-                0 => 0,
-                1 => 2 + f,
-                _ => 4 + f,
-            }
-        };
-        x += 1;
-    }
-    t
-};
-
-/// Support class of the node at index `q` (on the lattice): `CLASS_LUT` of its solid bit,
-/// fluid flag and bulk kind.
-#[inline(always)]
-fn class_at<B: BulkView + ?Sized>(node: &[u8], hb: &[u8], bulk: &B, q: usize) -> u8 {
-    CLASS_LUT[((hb[q] >> 6) & 1 | (node[q] >> 7) << 1 | (bulk.at(q) & B_BULK) << 2) as usize]
-}
-
-/// Support table index of the inner node (i, j) (index `k`): its three lower neighbours
-/// lie at fixed offsets.
-#[inline(always)]
-fn inner_support_index<B: BulkView + ?Sized>(
-    g: Geo,
-    node: &[u8],
-    hb: &[u8],
-    bulk: &B,
-    i: usize,
-    k: usize,
-) -> usize {
-    let o = i & 1;
-    support_index(
-        node[k] & FLUID != 0,
-        class_at(node, hb, bulk, k + g.h - 1 + o),
-        class_at(node, hb, bulk, k - 1),
-        class_at(node, hb, bulk, k - g.h - 1 + o),
-    )
-}
-
-/// Read access to bulk values: a plain slice, or shared cells in the parallel sweep.
-pub(super) trait BulkView {
-    fn at(&self, k: usize) -> u8;
-}
-impl BulkView for [u8] {
-    #[inline(always)]
-    fn at(&self, k: usize) -> u8 {
-        self[k]
-    }
-}
-impl BulkView for [AtomicU8] {
-    #[inline(always)]
-    fn at(&self, k: usize) -> u8 {
-        self[k].load(Relaxed)
-    }
-}
-
-/// Support table index of node (i, j) from its own state and its lower neighbours' values,
-/// or `None` when it is geometry or holds no rest particle (then it is `B_NONE`).
-#[inline(always)]
-pub(super) fn support_input<B: BulkView + ?Sized>(
-    g: Geo,
-    node: &[u8],
-    hb: &[u8],
-    bulk: &B,
-    i: usize,
-    j: usize,
-) -> Option<usize> {
-    let k = i * g.h + j;
-    let n = node[k];
-    let h = hb[k];
-    if h & GEOM != 0 || (n & CENTRE == 0 && h & 0x3f == 0) {
-        return None;
-    }
-    if i >= 1 && i + 1 < g.w && j >= 1 {
-        return Some(inner_support_index(g, node, hb, bulk, i, k));
-    }
-    let class = |d: usize| -> u8 {
-        match g.below(i, j, d) {
-            Err(true) => 1,
-            Err(false) => 0,
-            Ok(q) => class_at(node, hb, bulk, q),
-        }
-    };
-    Some(support_index(n & FLUID != 0, class(2), class(3), class(4)))
-}
 
 /// Support value of node (i, j) from its own state and its lower neighbours' values. A
 /// random outcome is drawn from `rng`, or, for a random table without memory
@@ -482,7 +381,7 @@ impl Stepper {
     /// a full sweep, or the incremental one when active-region updating is on and the
     /// support table is deterministic (or draws by node). Returns the number of loose nodes.
     pub(super) fn ensure_support(&mut self, w: &mut World, rules: &Rules, seed: u64) -> u64 {
-        let g = Geo::of(w);
+        let g = w.geo();
         let n = w.node.len();
         // A random table without memory runs on the memory path too (`MEMORY_REDRAW`): its
         // outcomes are drawn by node, so the incremental sweep gives the full sweep's values.
@@ -574,7 +473,7 @@ pub fn support_now(w: &World, rules: &Rules, seed: u64) -> (Vec<u8>, u64) {
 impl Stepper {
     /// [`support_now`], with this stepper's choice of the AVX-512 sweep.
     pub fn support_values(&self, w: &World, rules: &Rules, seed: u64) -> (Vec<u8>, u64) {
-        let g = Geo::of(w);
+        let g = w.geo();
         let n = w.node.len();
         let sp = &w.support;
         if rules.support_engine_mode() != MEMORY_OFF {
@@ -635,7 +534,7 @@ pub fn restore_support(
     bulk: Vec<u8>,
     draw: Option<Vec<u64>>,
 ) -> Result<(), GmlgError> {
-    let g = Geo::of(w);
+    let g = w.geo();
     let n = w.node.len();
     if bulk.len() != n || bulk.iter().any(|&b| b > B_LOOSE || b == 3) {
         return Err(GmlgError::state(

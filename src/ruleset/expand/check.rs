@@ -2,8 +2,8 @@
 //! and every expanded outcome keeping mass always and the declared momentum and energy.
 
 use super::FamilyCtx;
+use super::XCase;
 use super::describe::{describe_input, describe_outcome};
-use super::passes::XCase;
 use super::symmetry::sym_name;
 use crate::ruleset::lattice::*;
 use crate::ruleset::parse::{FamilyKind, Inv, Loc, RuleError};

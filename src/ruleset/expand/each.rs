@@ -2,8 +2,7 @@
 //! the node's distribution is the product over its movers, the stopped ones placed by the
 //! placement rule.
 
-use super::passes::XCase;
-use super::{Dist, FamilyCtx, output_valid};
+use super::{Dist, FamilyCtx, XCase, output_valid};
 use crate::ruleset::lattice::{DIR_NAMES, NodeState, Sym};
 use crate::ruleset::parse::*;
 use crate::ruleset::poly::Poly;

@@ -18,7 +18,7 @@ mod symmetry;
 pub use encode::{Encoder, branches};
 
 use super::lattice::*;
-use super::parse::{FamilyKind, Loc, RuleError, RuleFile};
+use super::parse::{FamilyKind, Inv, Loc, Outcome, Pattern, RuleError, RuleFile};
 use super::poly::{Poly, Rat};
 use super::tables::{FamilyTable, INVALID};
 use passes::{PassX, pass_dist, prepare_pass};
@@ -96,6 +96,19 @@ impl FamilyCtx<'_> {
         }
         Ok(v)
     }
+}
+
+/// A case (or default, or each-rule) image under one symmetry element.
+#[derive(Clone)]
+struct XCase {
+    /// Index into the pass's cases (usize::MAX for the default).
+    case: usize,
+    sym: Sym,
+    pat: Pattern,
+    branches: Vec<(Poly, Vec<Outcome>, Loc)>,
+    keeps: Vec<Inv>,
+    loc: Loc,
+    name: String,
 }
 
 /// Output convention of a node family: which exclusion its outputs obey.

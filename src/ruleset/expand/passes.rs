@@ -5,23 +5,10 @@
 use super::each::{EachTable, each_dist, expand_eaches};
 use super::principles::{derive_elastic, derive_inelastic, release_each};
 use super::symmetry::{sym_group, sym_name, sym_outcome, sym_pattern};
-use super::{Dist, FamilyCtx, describe::describe_input};
+use super::{Dist, FamilyCtx, XCase, describe::describe_input};
 use crate::ruleset::lattice::*;
 use crate::ruleset::parse::*;
 use crate::ruleset::poly::Poly;
-
-/// A case (or default, or each-rule) image under one symmetry element.
-#[derive(Clone)]
-pub(super) struct XCase {
-    /// Index into the pass's cases (usize::MAX for the default).
-    pub(super) case: usize,
-    pub(super) sym: Sym,
-    pub(super) pat: Pattern,
-    pub(super) branches: Vec<(Poly, Vec<Outcome>, Loc)>,
-    pub(super) keeps: Vec<Inv>,
-    pub(super) loc: Loc,
-    pub(super) name: String,
-}
 
 /// A pass ready for expansion.
 pub(super) struct PassX {

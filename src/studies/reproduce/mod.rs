@@ -10,7 +10,7 @@ pub use verdicts::{Verdict, verdicts};
 
 use super::criteria::{SILO_FULL, SILO_QUICK};
 use crate::analysis::inputs::{Inputs, LifetimeFrom};
-use crate::analysis::report::{AnalysisOptions, AnalysisSummary, analyze};
+use crate::analysis::{AnalysisOptions, AnalysisSummary, analyze};
 use crate::error::GmlgError;
 use crate::sweep::merged::MERGED;
 use crate::sweep::run::LocalReport;

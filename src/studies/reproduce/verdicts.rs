@@ -55,8 +55,9 @@ pub fn verdicts(dir: &Path) -> Vec<Verdict> {
 
 /// V1: the silo's angle of repose and its gap to marginal stability vs p_mu.
 fn v1(silo: &Inputs) -> Verdict {
-    // Per p_mu (rising): the runs' angles, gaps and drifts.
-    let mut by: Vec<(f64, Vec<f64>, Vec<f64>, Vec<f64>)> = Vec::new();
+    // Per p_mu (rising): the runs' angles of repose, marginal angles and drifts.
+    type PerPmu = (f64, Vec<f64>, Vec<f64>, Vec<f64>);
+    let mut by: Vec<PerPmu> = Vec::new();
     for s in &silo.silos {
         let i = match by.iter().position(|b| b.0 == s.p_mu) {
             Some(i) => i,
