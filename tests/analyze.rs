@@ -267,3 +267,137 @@ fn collapse_of_sampled_fss_data_recovered_with_bootstrap_errors() {
     assert!(f.bootstrap.contains("runs"));
     assert_eq!(f.n_boot, 30);
 }
+
+fn integer_bins() -> Binning {
+    Binning {
+        bins_per_decade: 10.0,
+        discrete: true,
+    }
+}
+
+#[test]
+fn a_true_power_law_holds_in_all_three_windows() {
+    let mut r = rng(11);
+    let s = discrete_power_law(&mut r, 1.9, 100_000, 60_000);
+    let w = windowed_power_law(&s, 10.0, 1000.0, integer_bins());
+    assert!(w.holds, "{}: {}", w.text(), w.why);
+    assert_eq!(w.windows.len(), 3);
+    for win in &w.windows {
+        let f = win.fit.as_ref().unwrap();
+        assert!((f.exponent - 1.9).abs() < 4.0 * f.stderr, "{}", w.text());
+        assert!(win.decades >= MIN_DECADES);
+    }
+    // The shifted windows are the range moved half a decade down and up.
+    assert!((w.windows[1].xmin - 10.0 / 10f64.sqrt()).abs() < 1e-9);
+    assert!((w.windows[2].xmax - 1000.0 * 10f64.sqrt()).abs() < 1e-6);
+}
+
+#[test]
+fn a_curved_density_fails_the_windows_though_one_window_fits_it() {
+    // Geometric (exponential) sizes of mean 60: on any one window the ML "exponent" is a
+    // number with a small error, but it steepens as the window moves up.
+    let mut r = rng(12);
+    let s: Vec<f64> = (0..60_000)
+        .map(|_| (1.0 + (-60.0 * uniform(&mut r).ln()).floor()).max(1.0))
+        .collect();
+    let w = windowed_power_law(&s, 3.0, 60.0, integer_bins());
+    assert!(w.range_fit().is_some());
+    assert!(!w.holds, "{}", w.text());
+    assert!(w.why.contains("differ by"), "{}", w.why);
+}
+
+#[test]
+fn a_window_under_one_decade_never_counts() {
+    let mut r = rng(13);
+    let s = discrete_power_law(&mut r, 1.6, 100_000, 40_000);
+    let w = windowed_power_law(&s, 10.0, 44.0, integer_bins());
+    assert!(w.range_fit().is_some(), "the fit itself is fine");
+    assert!(!w.holds);
+    assert!(w.why.contains("decades (< 1)"), "{}", w.why);
+    // Windows are clipped to the data: samples that stop at 300 cannot support [316, 31 623].
+    let s: Vec<f64> = s.into_iter().filter(|&x| x <= 300.0).collect();
+    let w = windowed_power_law(&s, 100.0, 10_000.0, integer_bins());
+    assert!(!w.holds);
+    assert!(w.windows.iter().all(|win| win.xmax <= 300.0));
+}
+
+fn pile_run(size: usize, outflow: &[f64], peak: &[f64], mass: f64) -> inputs::PileRun {
+    inputs::PileRun {
+        size,
+        p_mu: 0.5,
+        mass: vec![mass; outflow.len()],
+        lifetime: (0..outflow.len()).map(|k| 10.0 + k as f64).collect(),
+        outflow: outflow.to_vec(),
+        dissipated: vec![0.0; outflow.len()],
+        peak_movers: peak.to_vec(),
+    }
+}
+
+#[test]
+fn the_avalanche_picture_counts_spills_big_events_singles_and_holes() {
+    // Two runs of 10 grains, mean pile mass 100 (big: M >= 5).
+    let a = pile_run(
+        24,
+        &[0.0, 0.0, 1.0, 0.0, 2.0, 0.0, 0.0, 40.0, 0.0, 0.0],
+        &[1.0, 1.0, 3.0, 2.0, 4.0, 1.0, 1.0, 60.0, 1.0, 5.0],
+        100.0,
+    );
+    let b = pile_run(
+        24,
+        &[0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        &[1.0, 2.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0],
+        100.0,
+    );
+    let g = inputs::Group {
+        size: 24,
+        p_mu: 0.5,
+        runs: vec![&a, &b],
+    };
+    let p = picture::picture(&g);
+    assert_eq!((p.grains, p.spilling), (20, 4));
+    assert!((p.p_spill - 0.2).abs() < 1e-12);
+    // Per-run shares 0.3 and 0.1: sd = 0.1414.
+    assert!((p.p_spill_sd.unwrap() - 0.02f64.sqrt()).abs() < 1e-12);
+    // Outflow 44, of which 40 in the one big event.
+    assert!((p.big_share.unwrap() - 40.0 / 44.0).abs() < 1e-12);
+    // Singles: M = 0 and at most one mover: 5 in a, 9 in b.
+    assert!((p.single_share - 14.0 / 20.0).abs() < 1e-12);
+    assert_eq!(p.max_spill, Some(40.0));
+    // Spills 1, 1, 2, 40: bins of width 1/5 decade from 1 up to the bin of 40; the bins
+    // [1.58, 2.51) (holds 2) and [1, 1.58) are filled, every bin holding an integer between
+    // 3 and 25 is a hole.
+    assert!(!p.holes.is_empty());
+    assert!(p.holes.iter().all(|&(lo, hi)| lo >= 2.5 && hi <= 40.0));
+    assert!(p.holes.iter().any(|&(lo, hi)| lo <= 10.0 && 10.0 < hi));
+    assert_eq!(
+        p.spill_lifetime_median,
+        Some(quantile(&[12.0, 14.0, 17.0, 11.0], 0.5))
+    );
+}
+
+#[test]
+fn spill_decay_recovers_a_power_of_l() {
+    let pic = |size: usize| {
+        let pm = 0.4 * (size as f64 / 20.0).powf(-1.3);
+        picture::Picture {
+            size,
+            p_mu: 0.5,
+            runs: 1,
+            grains: 1,
+            spilling: 1,
+            p_spill: pm,
+            p_spill_sd: None,
+            big_share: None,
+            single_share: 0.0,
+            q99_spill: None,
+            max_spill: None,
+            holes: vec![],
+            spill_lifetime_median: None,
+        }
+    };
+    let d = picture::spill_decay(&[pic(20), pic(40), pic(80)]);
+    assert_eq!(d.len(), 1);
+    assert!((d[0].end_to_end - 1.3).abs() < 1e-9);
+    assert!((d[0].least_squares - 1.3).abs() < 1e-9);
+    assert_eq!(d[0].sizes, vec![20, 40, 80]);
+}

@@ -159,6 +159,30 @@ fn analyze_piles_and_silos() {
     assert!(j2["lifetime_from"].as_str().unwrap().starts_with("contact"));
     assert_ne!(j2["lifetime"], j["lifetime"]);
     assert_eq!(j2["droplets"], j["droplets"]);
+    // The avalanche picture: one row per group, its shares read back from grains.csv.
+    assert_png(&rep.join("avalanche_picture.png"));
+    let pic = j["avalanche_picture"]["per_group"].as_array().unwrap();
+    assert_eq!(pic.len(), 2);
+    for (g, dir) in pic.iter().zip(&args[1..3]) {
+        let text = std::fs::read_to_string(Path::new(dir).join("grains.csv")).unwrap();
+        let rows: Vec<Vec<i64>> = text
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').map(|f| f.parse().unwrap()).collect())
+            .collect();
+        let spill = rows.iter().filter(|r| r[3] > 0).count();
+        assert_eq!(g["grains"], rows.len());
+        assert_eq!(g["spilling"], spill);
+        let single = rows.iter().filter(|r| r[3] == 0 && r[6] <= 1).count();
+        let share = g["single_share"].as_f64().unwrap();
+        assert!((share - single as f64 / rows.len() as f64).abs() < 1e-12);
+    }
+    // The same run named twice is counted once, with a note.
+    let rep3 = t.join("report_twice");
+    let (c, out, e) = gmlg(&["analyze", args[1], args[1], "--out", &s(&rep3)]);
+    assert_eq!(c, 0, "{e}");
+    assert!(out.contains("1 pile runs in 1 groups"), "{out}");
+    assert!(e.contains("counted once"), "{e}");
     let _ = std::fs::remove_dir_all(&t);
 }
 
@@ -214,6 +238,16 @@ fn analyze_rejects_bad_input_in_one_line() {
     assert_eq!(c, 2);
     assert_eq!(e.trim().lines().count(), 1, "{e}");
     assert!(e.contains("no lifetime_contact column"), "{e}");
+    let (c, _, e) = gmlg(&[
+        "analyze",
+        &s(&old),
+        "--out",
+        &rep,
+        "--lifetime-from",
+        "motion",
+    ]);
+    assert_eq!(c, 2);
+    assert!(e.contains("no lifetime_motion column"), "{e}");
     // Not a directory at all.
     let (c, _, e) = gmlg(&["analyze", &s(&t.join("nope")), "--out", &rep]);
     assert_eq!(c, 2);

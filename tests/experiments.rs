@@ -108,6 +108,7 @@ fn lifetime_from_contact_leaves_out_only_the_free_fall() {
     let mut p = Pile::new(PileConfig::new(12, 9)).unwrap();
     let d = p.cfg.drop_height as u64;
     let mut flights = std::collections::BTreeSet::new();
+    let mut rests_before_the_end = 0;
     for _ in 0..300 {
         let before = p.world.clone();
         let rec = p.drop_grain(&r).unwrap();
@@ -120,6 +121,19 @@ fn lifetime_from_contact_leaves_out_only_the_free_fall() {
             rec.grain
         );
         flights.insert(flight);
+        // Motion ends after the last update with a mover: not before the grain lands, never
+        // after the avalanche (fluidized flags may outlast the motion).
+        assert!(
+            rec.lifetime_motion <= rec.lifetime
+                && rec.lifetime_motion > flight.min(rec.lifetime - 1),
+            "grain {}: motion {} of lifetime {} (flight {flight})",
+            rec.grain,
+            rec.lifetime_motion,
+            rec.lifetime
+        );
+        if rec.lifetime_motion < rec.lifetime {
+            rests_before_the_end += 1;
+        }
         // Re-run the flight: the rest particles are those before the injection throughout.
         let mut w = before;
         let top = (1..w.height)
@@ -149,6 +163,10 @@ fn lifetime_from_contact_leaves_out_only_the_free_fall() {
         }
     }
     assert!(!flights.is_empty());
+    assert!(
+        rests_before_the_end > 0,
+        "no avalanche outlasted its motion: lifetime_motion adds nothing to lifetime"
+    );
 }
 
 #[test]

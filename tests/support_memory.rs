@@ -13,11 +13,17 @@ use std::path::Path;
 use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
+/// FNV-1a of `grains.csv` cut to the columns it had when the hashes below were pinned
+/// (through `lifetime_contact`): a column added since changes no run.
 fn fnv(path: &Path) -> String {
-    format!(
-        "{:016x}",
-        gmlg::ruleset::tables::fnv1a(&std::fs::read(path).unwrap())
-    )
+    let text = std::fs::read_to_string(path).unwrap();
+    let cols = gmlg::io::grains::HEADER_V2.split(',').count();
+    let mut cut = String::new();
+    for l in text.lines() {
+        cut.push_str(&l.split(',').take(cols).collect::<Vec<_>>().join(","));
+        cut.push('\n');
+    }
+    format!("{:016x}", gmlg::ruleset::tables::fnv1a(cut.as_bytes()))
 }
 
 /// Without `memory`, runs are bit-identical to the engine before the lever: the hash of

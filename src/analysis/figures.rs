@@ -225,7 +225,11 @@ pub(crate) fn fig8_fig9_collapse(
             let s = gr.column(col).concat();
             let d = log_density(&s, b);
             density_rows(&mut dens, &format!("{},{}", gr.size, gr.p_mu), &d);
-            raw.push(series(format!("L = {}", gr.size), pts(&d), Kind::Line));
+            raw.push(series(
+                format!("L = {}", gr.size),
+                pts(&d),
+                Kind::LinePoints,
+            ));
             let mut v = power_law_json(&s, range, b);
             v["size"] = gr.size.into();
             pl.push(v);
@@ -330,14 +334,14 @@ fn collapse_figure(
             .into_iter()
             .map(|(x, y)| (x / l.powf(f.lambda), y * l.powf(f.alpha)))
             .collect();
-        for (x, y) in &q {
+        for (x, y) in q.iter().filter(|p| p.0.is_finite()) {
             let _ = writeln!(
                 csv,
                 "{},{},{x},{y},{},{}",
                 gr.size, gr.p_mu, f.alpha, f.lambda
             );
         }
-        coll.push(series(format!("L = {}", gr.size), q, Kind::Line));
+        coll.push(series(format!("L = {}", gr.size), q, Kind::LinePoints));
     }
     rep.csv(&format!("{fig}_collapse.csv"), &csv)?;
     let (an, ln) = if col == 1 {
@@ -522,7 +526,11 @@ pub(crate) fn fig11_friction(
                 let s = gr.column(2).concat();
                 let d = log_density(&s, b);
                 density_rows(&mut csv, &format!("{l},{}", gr.p_mu), &d);
-                ss.push(series(format!("p_mu = {}", gr.p_mu), pts(&d), Kind::Line));
+                ss.push(series(
+                    format!("p_mu = {}", gr.p_mu),
+                    pts(&d),
+                    Kind::LinePoints,
+                ));
                 let mut pl = power_law_json(&s, o.m_range, b);
                 pl["p_mu"] = gr.p_mu.into();
                 fr.push(pl);
@@ -573,7 +581,11 @@ pub(crate) fn fig12_dissipated(
                 let s = gr.column(3).concat();
                 let d = log_density(&s, b);
                 density_rows(&mut csv, &format!("{},{}", gr.size, gr.p_mu), &d);
-                ss.push(series(format!("L = {}", gr.size), pts(&d), Kind::Line));
+                ss.push(series(
+                    format!("L = {}", gr.size),
+                    pts(&d),
+                    Kind::LinePoints,
+                ));
                 let pos: Vec<f64> = s.iter().copied().filter(|&x| x > 0.0).collect();
                 let mut v = power_law_json(&pos, o.e_range, b);
                 v["size"] = gr.size.into();

@@ -3,7 +3,7 @@
 
 use crate::error::GmlgError;
 use crate::experiments::{driver, silo};
-use crate::io::grains::{GrainRecord, GrainsFile};
+use crate::io::grains::{Columns, GrainRecord, GrainsFile};
 use crate::io::run::RunSummary;
 use crate::io::silo::AngleFile;
 use crate::sweep::Kind;
@@ -20,6 +20,36 @@ pub enum LifetimeFrom {
     /// Column `lifetime_contact`: from the first disturbance of the pile, the grain's free
     /// fall left out (files written before the column cannot give it).
     Contact,
+    /// Column `lifetime_motion`: from injection until the last mover came to rest, without
+    /// the decay of fluidized flags on a resting pile (files written before the column cannot
+    /// give it).
+    Motion,
+}
+
+impl LifetimeFrom {
+    /// The column this lifetime is read from, and the oldest columns that have it.
+    fn column(self) -> (&'static str, Columns) {
+        match self {
+            LifetimeFrom::Injection => ("lifetime", Columns::Base),
+            LifetimeFrom::Contact => ("lifetime_contact", Columns::Contact),
+            LifetimeFrom::Motion => ("lifetime_motion", Columns::Motion),
+        }
+    }
+
+    /// What the lifetime is, for reports.
+    pub fn describe(self) -> &'static str {
+        match self {
+            LifetimeFrom::Injection => {
+                "injection: column lifetime, updates from injection until activity ceased (MODEL.md §8)"
+            }
+            LifetimeFrom::Contact => {
+                "contact: column lifetime_contact, updates from the first disturbance of the pile"
+            }
+            LifetimeFrom::Motion => {
+                "motion: column lifetime_motion, updates from injection until the last mover came to rest"
+            }
+        }
+    }
 }
 
 /// One pile run: its size, friction and per-grain columns.
@@ -31,6 +61,8 @@ pub struct PileRun {
     pub lifetime: Vec<f64>,
     pub outflow: Vec<f64>,
     pub dissipated: Vec<f64>,
+    /// Most particles moving at once during the grain's avalanche.
+    pub peak_movers: Vec<f64>,
 }
 
 impl PileRun {
@@ -43,9 +75,11 @@ impl PileRun {
             lifetime: match from {
                 LifetimeFrom::Injection => col(|g| g.lifetime as f64),
                 LifetimeFrom::Contact => col(|g| g.lifetime_contact as f64),
+                LifetimeFrom::Motion => col(|g| g.lifetime_motion as f64),
             },
             outflow: col(|g| g.outflow as f64),
             dissipated: col(|g| g.dissipated as f64),
+            peak_movers: col(|g| g.peak_movers as f64),
         }
     }
 }
@@ -82,7 +116,8 @@ pub struct Group<'a> {
 }
 
 impl Group<'_> {
-    /// Column `c` of every run: 0 mass, 1 lifetime, 2 outflow (droplets), 3 dissipated.
+    /// Column `c` of every run: 0 mass, 1 lifetime, 2 outflow (droplets), 3 dissipated,
+    /// 4 peak movers.
     pub fn column(&self, c: usize) -> Vec<Vec<f64>> {
         self.runs
             .iter()
@@ -90,7 +125,8 @@ impl Group<'_> {
                 0 => r.mass.clone(),
                 1 => r.lifetime.clone(),
                 2 => r.outflow.clone(),
-                _ => r.dissipated.clone(),
+                3 => r.dissipated.clone(),
+                _ => r.peak_movers.clone(),
             })
             .collect()
     }
@@ -112,17 +148,51 @@ impl Inputs {
         Ok(inp)
     }
 
-    /// Refuse a file without the `lifetime_contact` column when the lifetime from contact is
-    /// asked for.
-    fn check_contact(&self, f: &GrainsFile, path: &Path) -> Result<(), GmlgError> {
-        if self.lifetime_from == LifetimeFrom::Contact && !f.contact {
+    /// Refuse a file without the column of the lifetime asked for.
+    fn check_lifetime_column(&self, f: &GrainsFile, path: &Path) -> Result<(), GmlgError> {
+        let (name, since) = self.lifetime_from.column();
+        if f.columns < since {
             return Err(GmlgError::format(
                 path,
                 1,
-                "no lifetime_contact column (written before it existed): the lifetime from contact cannot be read",
+                format!(
+                    "no {name} column (written before it existed): this lifetime cannot be read"
+                ),
             ));
         }
         Ok(())
+    }
+
+    /// Add a pile run, unless it is a run already read (the same seed and rules give the same
+    /// grains: two sweeps that share a task, or one directory named twice). Of a run and a
+    /// longer continuation of it, the longer is kept: a run counted twice would pass for two
+    /// independent samples.
+    fn push_pile(&mut self, p: PileRun, from: &Path) {
+        let same_start = |a: &PileRun, b: &PileRun| {
+            let n = a.mass.len().min(b.mass.len());
+            a.size == b.size
+                && a.p_mu == b.p_mu
+                && n > 0
+                && a.mass[..n] == b.mass[..n]
+                && a.lifetime[..n] == b.lifetime[..n]
+                && a.outflow[..n] == b.outflow[..n]
+        };
+        match self.piles.iter().position(|q| same_start(q, &p)) {
+            Some(i) => {
+                self.notes.push(format!(
+                    "{}: a run of L = {}, p_mu = {} repeats one already read ({} and {} grains, the same from the start): counted once",
+                    from.display(),
+                    p.size,
+                    p.p_mu,
+                    self.piles[i].mass.len(),
+                    p.mass.len()
+                ));
+                if p.mass.len() > self.piles[i].mass.len() {
+                    self.piles[i] = p;
+                }
+            }
+            None => self.piles.push(p),
+        }
     }
 
     fn load(&mut self, dir: &Path) -> Result<(), GmlgError> {
@@ -134,10 +204,10 @@ impl Inputs {
             let r = RunSummary::read_key(&dir.join(driver::RUN))?;
             let path = dir.join(driver::GRAINS);
             let f = GrainsFile::read(&path, false)?;
-            self.check_contact(&f, &path)?;
+            self.check_lifetime_column(&f, &path)?;
             for run in &f.runs {
                 let p = PileRun::of(r.size, r.params.p_mu, &run.grains, self.lifetime_from);
-                self.piles.push(p);
+                self.push_pile(p, &path);
             }
             self.sources.push(
                 json!({"dir": dir.display().to_string(), "kind": "pile", "size": r.size, "p_mu": r.params.p_mu}),
@@ -177,10 +247,10 @@ impl Inputs {
             match g.kind {
                 Kind::Pile => {
                     let f = m.pile_runs(g)?;
-                    self.check_contact(&f, &merged_dir.join(&g.name).join(driver::GRAINS))?;
+                    self.check_lifetime_column(&f, &merged_dir.join(&g.name).join(driver::GRAINS))?;
                     for run in &f.runs {
                         let p = PileRun::of(g.extent(), g.p_mu, &run.grains, self.lifetime_from);
-                        self.piles.push(p);
+                        self.push_pile(p, &merged_dir.join(&g.name));
                     }
                 }
                 Kind::Silo => {

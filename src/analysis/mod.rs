@@ -2,7 +2,8 @@
 //! analyze`, which `gmlg reproduce` calls in-process): log-binned densities and power laws
 //! ([`stats`]), power spectra ([`spectra`]), finite-size-scaling collapse ([`collapse`]),
 //! stretched exponentials ([`stretched`]); the inputs ([`inputs`]), the figures ([`figures`],
-//! drawn by [`plot`]) and the analysis report ([`report`]); [`analyze`] runs them all.
+//! drawn by [`plot`]), the avalanche picture ([`picture`]) and the analysis report
+//! ([`report`]); [`analyze`] runs them all.
 //!
 //! Every statistic is a pure function (the bootstrap takes a seed), tested on synthetic data
 //! with known answers in `tests/analyze.rs`.
@@ -10,6 +11,7 @@
 pub mod collapse;
 pub mod figures;
 pub mod inputs;
+pub mod picture;
 pub mod plot;
 pub mod report;
 pub mod spectra;
@@ -23,7 +25,7 @@ pub use stats::*;
 pub use stretched::*;
 
 use crate::error::GmlgError;
-use inputs::{Inputs, LifetimeFrom};
+use inputs::Inputs;
 use report::Report;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
@@ -59,18 +61,7 @@ pub fn analyze(
     };
     rep.put("gmlg_version", crate::VERSION.into());
     rep.put("inputs", inp.sources.clone().into());
-    rep.put(
-        "lifetime_from",
-        match inp.lifetime_from {
-            LifetimeFrom::Contact => {
-                "contact: column lifetime_contact, updates from the first disturbance of the pile"
-            }
-            LifetimeFrom::Injection => {
-                "injection: column lifetime, updates from injection (MODEL.md §8)"
-            }
-        }
-        .into(),
-    );
+    rep.put("lifetime_from", inp.lifetime_from.describe().into());
     rep.put(
         "groups",
         gs.iter()
@@ -82,6 +73,7 @@ pub fn analyze(
         "binning",
         json!({"bins_per_decade": o.bins_per_decade, "integer_bins": true, "density": "count / (positive samples · number of integers in the bin); zeros skipped and counted", "centre": "geometric mean of the smallest and largest integer in the bin"}),
     );
+    picture::fig_picture(&mut rep, &gs, o)?;
     figures::fig4_angle(&mut rep, &inp.silos)?;
     figures::fig6_fig7_mass(&mut rep, &gs, o)?;
     figures::fig8_fig9_collapse(&mut rep, &gs, o)?;

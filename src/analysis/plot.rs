@@ -29,17 +29,21 @@ fn font() {
     });
 }
 
-/// How a series is drawn.
+/// How a series is drawn. Lines break where a point is missing (not finite, or not
+/// positive on a log axis): an empty bin is a gap, never bridged.
 #[derive(Clone, Copy, PartialEq)]
 pub enum Kind {
     Line,
     Points,
     Dashed,
+    /// Markers joined by a thin line (densities: every bin visible, gaps left open).
+    LinePoints,
 }
 
 /// One curve of a panel.
 pub struct Series {
     pub name: String,
+    /// The points; a non-finite one breaks the line there.
     pub pts: Vec<(f64, f64)>,
     pub kind: Kind,
     /// Vertical error bars (x, y_lo, y_hi).
@@ -95,8 +99,12 @@ fn legend_corner(
 
 fn tick(v: f64, log: bool) -> String {
     if !log {
-        return if v.abs() >= 1e4 || (v != 0.0 && v.abs() < 1e-2) {
-            format!("{v:.1e}")
+        // Large values in full up to a million (ticks 200 apart on a pile of 15 000 must not
+        // all read 1.5e4).
+        return if v.abs() >= 1e6 || (v != 0.0 && v.abs() < 1e-2) {
+            format!("{v:.2e}")
+        } else if v.abs() >= 1e4 {
+            format!("{}", v.round())
         } else {
             format!("{}", (v * 1000.0).round() / 1000.0)
         };
@@ -126,17 +134,24 @@ fn draw_panel(area: &DrawingArea<BitMapBackend, Shift>, p: &Panel) -> Result<(),
     let ok = |x: f64, y: f64| {
         (!p.logx || x > 0.0) && (!p.logy || y > 0.0) && x.is_finite() && y.is_finite()
     };
-    let tr: Vec<Vec<(f64, f64)>> = p
+    // Each series as runs of drawable points: a missing point ends a run.
+    let runs: Vec<Vec<Vec<(f64, f64)>>> = p
         .series
         .iter()
         .map(|s| {
-            s.pts
-                .iter()
-                .filter(|q| ok(q.0, q.1))
-                .map(|&(x, y)| (tx(x), ty(y)))
-                .collect()
+            let mut out: Vec<Vec<(f64, f64)>> = vec![vec![]];
+            for &(x, y) in &s.pts {
+                if ok(x, y) {
+                    out.last_mut().expect("one run").push((tx(x), ty(y)));
+                } else if !out.last().expect("one run").is_empty() {
+                    out.push(vec![]);
+                }
+            }
+            out.retain(|r| !r.is_empty());
+            out
         })
         .collect();
+    let tr: Vec<Vec<(f64, f64)>> = runs.iter().map(|r| r.concat()).collect();
     let bars: Vec<Vec<(f64, f64, f64)>> = p
         .series
         .iter()
@@ -213,30 +228,46 @@ fn draw_panel(area: &DrawingArea<BitMapBackend, Shift>, p: &Panel) -> Result<(),
         .light_line_style(WHITE.mix(0.0))
         .draw()
         .map_err(e)?;
+    // Lines are one pixel wide: plotters draws wider polylines as polygons whose mitred
+    // corners spike far out of the plot at sharp turns (a mass series' drops).
     for (i, s) in p.series.iter().enumerate() {
         let col = PALETTE[i % PALETTE.len()].to_rgba();
-        let pts = tr[i].clone();
-        let anno = match s.kind {
-            Kind::Line => ch
-                .draw_series(LineSeries::new(pts, col.stroke_width(2)))
-                .map_err(e)?,
-            Kind::Dashed => ch
-                .draw_series(DashedLineSeries::new(pts, 8, 5, col.stroke_width(2)))
-                .map_err(e)?,
-            Kind::Points => ch
-                .draw_series(pts.into_iter().map(|q| Circle::new(q, 3, col.filled())))
-                .map_err(e)?,
-        };
+        let style = col.stroke_width(1);
         let kind = s.kind;
-        anno.label(s.name.clone()).legend(
-            move |(x, y)| -> DynElement<'static, BitMapBackend, (i32, i32)> {
-                if kind == Kind::Points {
-                    Circle::new((x + 10, y), 4, col.filled()).into_dyn()
+        let name = s.name.clone();
+        let legend = move |(x, y): (i32, i32)| -> DynElement<'static, BitMapBackend, (i32, i32)> {
+            match kind {
+                Kind::Points => Circle::new((x + 10, y), 4, col.filled()).into_dyn(),
+                _ => PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)).into_dyn(),
+            }
+        };
+        // The legend entry goes with the first element drawn: a line's first run, or the
+        // markers of a points series.
+        let mut labelled = false;
+        if matches!(kind, Kind::Line | Kind::Dashed | Kind::LinePoints) {
+            for run in &runs[i] {
+                let anno = if kind == Kind::Dashed {
+                    ch.draw_series(DashedLineSeries::new(run.clone(), 8, 5, style))
+                        .map_err(e)?
                 } else {
-                    PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)).into_dyn()
+                    ch.draw_series(LineSeries::new(run.clone(), style))
+                        .map_err(e)?
+                };
+                if !labelled {
+                    anno.label(name.clone()).legend(legend);
+                    labelled = true;
                 }
-            },
-        );
+            }
+        }
+        if matches!(kind, Kind::Points | Kind::LinePoints) {
+            let r = if kind == Kind::Points { 3 } else { 2 };
+            let anno = ch
+                .draw_series(tr[i].iter().map(|&q| Circle::new(q, r, col.filled())))
+                .map_err(e)?;
+            if !labelled {
+                anno.label(name.clone()).legend(legend);
+            }
+        }
         for &(x, a, b) in &bars[i] {
             ch.draw_series(std::iter::once(PathElement::new(
                 vec![(x, a), (x, b)],

@@ -2,7 +2,7 @@
 //! values of `analysis.json`, and the helpers every figure shares.
 
 use super::inputs::Group;
-use super::stats::{Binning, Density, default_power_law_range, fit_power_law, log_density};
+use super::stats::{Binning, Density, default_power_law_range, log_density, windowed_power_law};
 use crate::error::GmlgError;
 use serde_json::{Value, json};
 use std::fmt::Write as _;
@@ -97,12 +97,22 @@ pub(crate) fn density_rows(buf: &mut String, prefix: &str, d: &Density) {
     }
 }
 
-/// The (x, density) points of a density.
+/// The (x, density) points of a density, with a (NaN, NaN) break wherever empty bins lie
+/// between two filled ones (a plot leaves the gap open; CSV writers skip the breaks).
 pub(crate) fn pts(d: &Density) -> Vec<(f64, f64)> {
-    d.x.iter().copied().zip(d.density.iter().copied()).collect()
+    let mut out = Vec::with_capacity(d.x.len());
+    for i in 0..d.x.len() {
+        if i > 0 && d.lo[i] > d.hi[i - 1] {
+            out.push((f64::NAN, f64::NAN));
+        }
+        out.push((d.x[i], d.density[i]));
+    }
+    out
 }
 
-/// A power-law fit of `samples` as JSON: over `range`, or the default range.
+/// A power-law fit of `samples` as JSON: over `range`, or the default range, with the
+/// windows shifted half a decade either side and whether the power law holds by their rule
+/// ([`windowed_power_law`]).
 pub(crate) fn power_law_json(samples: &[f64], range: Option<(f64, f64)>, b: Binning) -> Value {
     let d = log_density(samples, b);
     let r = range.map(|r| (r, "given on the command line")).or_else(|| {
@@ -112,16 +122,22 @@ pub(crate) fn power_law_json(samples: &[f64], range: Option<(f64, f64)>, b: Binn
         None => {
             json!({"skipped": "fit range shorter than a factor of 4 (give one with --t-range/--m-range/--e-range)", "n": d.n, "zeros": d.zeros})
         }
-        Some(((lo, hi), how)) => match fit_power_law(samples, lo, hi, b) {
-            Some(f) => {
-                json!({"fit": f, "range_rule": how, "n_positive": d.n, "zeros_skipped": d.zeros, "negative_skipped": d.negative})
+        Some(((lo, hi), how)) => {
+            let w = windowed_power_law(samples, lo, hi, b);
+            match w.range_fit() {
+                Some(f) => {
+                    json!({"fit": f, "range_rule": how, "n_positive": d.n, "zeros_skipped": d.zeros, "negative_skipped": d.negative, "power_law_holds": w.holds, "why_not": w.why, "windows": w.windows, "window_rule": WINDOW_RULE})
+                }
+                None => {
+                    json!({"skipped": format!("fewer than 10 samples in [{lo}, {hi}] or no solution"), "range": [lo, hi]})
+                }
             }
-            None => {
-                json!({"skipped": format!("fewer than 10 samples in [{lo}, {hi}] or no solution"), "range": [lo, hi]})
-            }
-        },
+        }
     }
 }
+
+/// The power-law verdict rule, as `analysis.json` and the report state it.
+pub const WINDOW_RULE: &str = "a power law holds when the fit range and the same range shifted half a decade down and up (each clipped to the data) all span at least one decade, all give a fit, and every two of their exponents agree within two combined standard errors";
 
 /// The p_mu nearest `target` among those with runs at `min_sizes` sizes or more.
 pub(crate) fn pick_pmu(gs: &[Group], target: f64, min_sizes: usize) -> Option<f64> {
@@ -142,4 +158,26 @@ pub(crate) fn pick_pmu(gs: &[Group], target: f64, min_sizes: usize) -> Option<f6
 /// The groups at friction `p`.
 pub(crate) fn at_pmu<'a, 'b>(gs: &'b [Group<'a>], p: f64) -> Vec<&'b Group<'a>> {
     gs.iter().filter(|g| (g.p_mu - p).abs() < 1e-12).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn density_points_break_at_empty_bins_so_no_line_bridges_them() {
+        let s = [1.0, 1.0, 2.0, 50.0, 60.0];
+        let d = log_density(
+            &s,
+            Binning {
+                bins_per_decade: 5.0,
+                discrete: true,
+            },
+        );
+        let p = pts(&d);
+        let breaks = p.iter().filter(|q| q.0.is_nan()).count();
+        assert_eq!(breaks, 1, "{p:?}");
+        assert_eq!(p.len(), d.x.len() + 1);
+        assert!(!p[0].0.is_nan() && !p[p.len() - 1].0.is_nan());
+    }
 }

@@ -109,6 +109,20 @@ pub fn log_density(samples: &[f64], b: Binning) -> Density {
     d
 }
 
+/// The mean of `v` (0 when empty).
+pub fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+/// The `q` quantile of `v`: the sorted value at index ⌊n·q⌋ (NaN when empty).
+pub fn quantile(v: &[f64], q: f64) -> f64 {
+    let mut s: Vec<f64> = v.to_vec();
+    s.sort_by(|a, b| a.total_cmp(b));
+    s.get(((s.len() as f64 * q) as usize).min(s.len().saturating_sub(1)))
+        .copied()
+        .unwrap_or(f64::NAN)
+}
+
 /// A power-law exponent p(x) ∝ x^−exponent over a stated range.
 #[derive(Clone, Debug, Serialize)]
 pub struct PowerLawFit {
@@ -302,4 +316,114 @@ pub fn dissipated_exponent(
         None => default_power_law_range(&pos, &log_density(&pos, b))?,
     };
     fit_power_law(&pos, lo, hi, b)
+}
+
+/// The least span of a power-law fit that counts, in decades.
+pub const MIN_DECADES: f64 = 1.0;
+/// How far the two other windows are shifted from the fit range, in decades.
+pub const SHIFT_DECADES: f64 = 0.5;
+
+/// One window of a [`WindowedFit`].
+#[derive(Clone, Debug, Serialize)]
+pub struct Window {
+    /// "range" (the fit range), "down" or "up" (shifted by [`SHIFT_DECADES`]).
+    pub label: &'static str,
+    /// The window after clipping to the positive samples' extent.
+    pub xmin: f64,
+    pub xmax: f64,
+    pub decades: f64,
+    pub fit: Option<PowerLawFit>,
+}
+
+/// A power law judged so that no window can win it: the fit over the range and over the same
+/// range shifted half a decade down and up. It `holds` only when every window spans at least
+/// [`MIN_DECADES`] (after clipping to the data) and gives a fit, and every two of the three
+/// exponents agree within two combined standard errors.
+#[derive(Clone, Debug, Serialize)]
+pub struct WindowedFit {
+    pub windows: Vec<Window>,
+    pub holds: bool,
+    /// Why it does not hold (empty when it does).
+    pub why: String,
+}
+
+impl WindowedFit {
+    /// The fit over the range itself.
+    pub fn range_fit(&self) -> Option<&PowerLawFit> {
+        self.windows[0].fit.as_ref()
+    }
+
+    /// The three exponents as text: `1.52 ± 0.03 on [4, 40]; …`.
+    pub fn text(&self) -> String {
+        self.windows
+            .iter()
+            .map(|w| match &w.fit {
+                Some(f) => format!(
+                    "{} {:.2} ± {:.2} on [{:.0}, {:.0}]",
+                    w.label, f.exponent, f.stderr, w.xmin, w.xmax
+                ),
+                None => format!("{} — on [{:.0}, {:.0}]", w.label, w.xmin, w.xmax),
+            })
+            .collect::<Vec<_>>()
+            .join("; ")
+    }
+}
+
+/// [`fit_power_law`] over [lo, hi] and over the windows shifted by [`SHIFT_DECADES`] either
+/// side, judged by the rule of [`WindowedFit`].
+pub fn windowed_power_law(samples: &[f64], lo: f64, hi: f64, b: Binning) -> WindowedFit {
+    let (mn, mx) = samples
+        .iter()
+        .filter(|&&x| x > 0.0 && x.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, c), &x| {
+            (a.min(x), c.max(x))
+        });
+    let k = 10f64.powf(SHIFT_DECADES);
+    let windows: Vec<Window> = [("range", 1.0), ("down", 1.0 / k), ("up", k)]
+        .into_iter()
+        .map(|(label, f)| {
+            let (a, z) = ((lo * f).max(mn), (hi * f).min(mx));
+            let decades = if z > a { (z / a).log10() } else { 0.0 };
+            Window {
+                label,
+                xmin: a,
+                xmax: z,
+                decades,
+                fit: (decades > 0.0)
+                    .then(|| fit_power_law(samples, a, z, b))
+                    .flatten(),
+            }
+        })
+        .collect();
+    let mut why = vec![];
+    for w in &windows {
+        if w.decades + 1e-9 < MIN_DECADES {
+            why.push(format!(
+                "the {} window spans {:.2} decades (< {MIN_DECADES})",
+                w.label, w.decades
+            ));
+        } else if w.fit.is_none() {
+            why.push(format!("no fit on the {} window", w.label));
+        }
+    }
+    if why.is_empty() {
+        let f: Vec<&PowerLawFit> = windows.iter().filter_map(|w| w.fit.as_ref()).collect();
+        for i in 0..f.len() {
+            for j in i + 1..f.len() {
+                let d = (f[i].exponent - f[j].exponent).abs();
+                let se = (f[i].stderr.powi(2) + f[j].stderr.powi(2)).sqrt();
+                if d > 2.0 * se {
+                    why.push(format!(
+                        "the {} and {} windows differ by {d:.2} (> 2 × {se:.2})",
+                        windows[i].label, windows[j].label
+                    ));
+                }
+            }
+        }
+    }
+    WindowedFit {
+        windows,
+        holds: why.is_empty(),
+        why: why.join("; "),
+    }
 }

@@ -65,9 +65,11 @@ pub struct AnalyzeArgs {
     #[arg(long, default_value_t = 0.34)]
     gamma: f64,
     /// Which lifetime T the lifetime figure and fits use: `injection` (column `lifetime`,
-    /// updates from injection, MODEL.md §8) or `contact` (column `lifetime_contact`, from the
-    /// first disturbance of the pile: the grain's free fall left out; needs grains.csv files
-    /// written with that column).
+    /// updates from injection until activity ceased, MODEL.md §8), `contact` (column
+    /// `lifetime_contact`, from the first disturbance of the pile: the grain's free fall left
+    /// out) or `motion` (column `lifetime_motion`, from injection until the last mover came to
+    /// rest: fluidized flags decaying on a resting pile are not counted). The last two need
+    /// grains.csv files written with their column.
     #[arg(long, value_enum, default_value_t = LifetimeArg::Injection)]
     lifetime_from: LifetimeArg,
 }
@@ -77,12 +79,14 @@ pub struct AnalyzeArgs {
 pub enum LifetimeArg {
     Injection,
     Contact,
+    Motion,
 }
 
 pub fn run(a: AnalyzeArgs) -> Result<ExitCode> {
     let from = match a.lifetime_from {
         LifetimeArg::Injection => LifetimeFrom::Injection,
         LifetimeArg::Contact => LifetimeFrom::Contact,
+        LifetimeArg::Motion => LifetimeFrom::Motion,
     };
     let inputs = Inputs::read(&a.dirs, from).map_err(flagged(&DEFAULT))?;
     let o = AnalysisOptions {

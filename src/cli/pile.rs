@@ -29,7 +29,7 @@ const PILE: Flags = Flags {
 #[command(
     after_help = "Outputs in --out DIR: grains.csv (one row per grain after warm-up: grain, mass, lifetime, \
 outflow, dissipated, potential, peak_movers, capped, lifetime_contact = lifetime minus the grain's free fall before \
-it first disturbed the pile), run.json (parameters, seed, rules hash, version, totals, \
+it first disturbed the pile, lifetime_motion = updates until the last mover came to rest), run.json (parameters, seed, rules hash, version, totals, \
 throughput), pile.png (the final pile). A checkpoint.json is written atomically every --checkpoint-every seconds and \
 on Ctrl-C; `gmlg pile --resume DIR` continues and gives exactly the grains.csv of an uninterrupted run."
 )]

@@ -6,7 +6,7 @@ use super::pile::{Pile, PileConfig};
 use super::warmup::{AUTO_CRITERION, AUTO_MAX_WINDOWS, auto_span, auto_window, trend_test};
 use crate::engine::rules::Rules;
 use crate::error::GmlgError;
-use crate::io::grains::{GrainRecord, HEADER};
+use crate::io::grains::{Columns, GrainRecord, HEADER};
 use crate::io::run::{RunSummary, TrendTest, Warmup};
 use crate::record::observer::{NoObserver, Observer};
 use crate::ruleset::tables::{MEMORY_CONTACTS, MEMORY_OFF};
@@ -332,6 +332,22 @@ impl GrainsOut {
         };
         if covered == 0 {
             out.write(&format!("{HEADER}\n"))?;
+        } else {
+            // A run resumed from a checkpoint appends this version's rows: the file must
+            // have this version's header, or rows of two widths would share one file.
+            let mut head = String::new();
+            let f = std::fs::File::open(path).map_err(io("reading"))?;
+            std::io::BufRead::read_line(&mut std::io::BufReader::new(f), &mut head)
+                .map_err(io("reading"))?;
+            if head.trim_end() != HEADER {
+                return Err(GmlgError::format(
+                    path,
+                    1,
+                    format!(
+                        "written with another header than this version's ({HEADER}): resuming would mix rows of two widths; start the run again"
+                    ),
+                ));
+            }
         }
         Ok(out)
     }
@@ -343,7 +359,7 @@ impl GrainsOut {
         Ok(())
     }
     fn push(&mut self, rec: &GrainRecord) -> Result<(), GmlgError> {
-        self.write(&format!("{}\n", rec.row(true)))
+        self.write(&format!("{}\n", rec.row(Columns::Motion)))
     }
     fn flush(&mut self) -> Result<(), GmlgError> {
         self.csv

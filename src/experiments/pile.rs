@@ -180,6 +180,8 @@ impl Pile {
         let mut flight = 0;
         let mut in_flight = true;
         let mut peak = 1;
+        // The last update after which a particle was still moving (0: none).
+        let mut last_moving = 0;
         let mut capped = false;
         loop {
             obs.before_step(&self.world);
@@ -191,6 +193,9 @@ impl Pile {
                 flight += 1;
             }
             peak = peak.max(st.movers);
+            if st.movers > 0 {
+                last_moving = lifetime;
+            }
             if st.movers == 0 && st.fluid == 0 && st.loose == 0 {
                 break;
             }
@@ -214,6 +219,7 @@ impl Pile {
             peak_movers: peak,
             capped,
             lifetime_contact: lifetime - flight,
+            lifetime_motion: (last_moving + 1).min(lifetime),
         };
         obs.grain_end(&self.world, &rec);
         Ok(rec)

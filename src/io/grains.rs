@@ -26,10 +26,53 @@ pub struct GrainRecord {
     /// Absent (read as 0) in files written before the column existed.
     #[serde(default)]
     pub lifetime_contact: u64,
+    /// Updates from injection until the last mover came to rest (or left through the rim):
+    /// the lifetime of the motion, without the updates in which fluidized flags or loose rest
+    /// particles of a resting pile decay. At most `lifetime`. Absent (read as 0) in files
+    /// written before the column existed.
+    #[serde(default)]
+    pub lifetime_motion: u64,
+}
+
+/// Which columns a `grains.csv` has: files written before a column existed still read.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Columns {
+    /// The first eight columns (no `lifetime_contact`).
+    Base,
+    /// With `lifetime_contact`.
+    Contact,
+    /// With `lifetime_contact` and `lifetime_motion` (what this version writes).
+    #[default]
+    Motion,
+}
+
+impl Columns {
+    /// The header of a file with these columns.
+    pub fn header(self) -> &'static str {
+        match self {
+            Columns::Base => HEADER_V1,
+            Columns::Contact => HEADER_V2,
+            Columns::Motion => HEADER,
+        }
+    }
+    fn count(self) -> usize {
+        match self {
+            Columns::Base => 8,
+            Columns::Contact => 9,
+            Columns::Motion => 10,
+        }
+    }
+    fn of_header(h: &str) -> Option<Columns> {
+        [Columns::Motion, Columns::Contact, Columns::Base]
+            .into_iter()
+            .find(|c| c.header() == h)
+    }
 }
 
 /// The header of `grains.csv`.
-pub const HEADER: &str =
+pub const HEADER: &str = "grain,mass,lifetime,outflow,dissipated,potential,peak_movers,capped,lifetime_contact,lifetime_motion";
+/// The header before the `lifetime_motion` column (still read everywhere).
+pub const HEADER_V2: &str =
     "grain,mass,lifetime,outflow,dissipated,potential,peak_movers,capped,lifetime_contact";
 /// The header before the `lifetime_contact` column (still read everywhere).
 pub const HEADER_V1: &str = "grain,mass,lifetime,outflow,dissipated,potential,peak_movers,capped";
@@ -37,9 +80,9 @@ pub const HEADER_V1: &str = "grain,mass,lifetime,outflow,dissipated,potential,pe
 pub const MERGED_LEAD: &str = "task,run,seed";
 
 impl GrainRecord {
-    /// The row of `grains.csv` (without the newline); without the `lifetime_contact` column
-    /// when `contact` is false (a file with the old header).
-    pub fn row(&self, contact: bool) -> String {
+    /// The row of `grains.csv` (without the newline) with the columns `cols` (a file with an
+    /// older header gets the older row).
+    pub fn row(&self, cols: Columns) -> String {
         let mut s = format!(
             "{},{},{},{},{},{},{},{}",
             self.grain,
@@ -51,8 +94,11 @@ impl GrainRecord {
             self.peak_movers,
             self.capped as u8,
         );
-        if contact {
+        if cols >= Columns::Contact {
             let _ = write!(s, ",{}", self.lifetime_contact);
+        }
+        if cols >= Columns::Motion {
+            let _ = write!(s, ",{}", self.lifetime_motion);
         }
         s
     }
@@ -78,6 +124,7 @@ impl GrainRecord {
                 x => return Err(format!("field 8 '{x}' is not 0 or 1")),
             },
             lifetime_contact: if f.len() > 8 { u(8)? } else { 0 },
+            lifetime_motion: if f.len() > 9 { u(9)? } else { 0 },
         })
     }
 }
@@ -99,10 +146,10 @@ pub struct RunGrains {
 }
 
 /// A `grains.csv` as read: its runs (one for a run's own file, one per task of a merged
-/// file, in file order) and whether it has the `lifetime_contact` column.
+/// file, in file order) and which columns it has.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct GrainsFile {
-    pub contact: bool,
+    pub columns: Columns,
     pub runs: Vec<RunGrains>,
 }
 
@@ -127,20 +174,22 @@ impl GrainsFile {
         };
         let mut lines = text.split_inclusive('\n');
         let head = lines.next().unwrap_or_default().trim_end();
-        let contact = if head == with_lead(HEADER) {
-            true
-        } else if head == with_lead(HEADER_V1) {
-            false
+        let head = if merged {
+            head.strip_prefix(MERGED_LEAD)
+                .and_then(|h| h.strip_prefix(','))
         } else {
+            Some(head)
+        };
+        let Some(columns) = head.and_then(Columns::of_header) else {
             return Err(GmlgError::format(
                 path,
                 1,
                 format!("expected the header {}", with_lead(HEADER)),
             ));
         };
-        let ncol = lead + 8 + contact as usize;
+        let ncol = lead + columns.count();
         let mut out = GrainsFile {
-            contact,
+            columns,
             runs: Vec::new(),
         };
         for (i, raw) in lines.enumerate() {
@@ -182,7 +231,7 @@ impl GrainsFile {
     /// The file's text (a run's own file when the runs have no key, else merged).
     pub fn to_text(&self) -> String {
         let merged = self.runs.iter().any(|r| r.key.is_some());
-        let head = if self.contact { HEADER } else { HEADER_V1 };
+        let head = self.columns.header();
         let mut s = if merged {
             format!("{MERGED_LEAD},{head}\n")
         } else {
@@ -193,10 +242,49 @@ impl GrainsFile {
                 if let Some(k) = r.key {
                     let _ = write!(s, "{},{},{},", k.task, k.run, k.seed);
                 }
-                s.push_str(&g.row(self.contact));
+                s.push_str(&g.row(self.columns));
                 s.push('\n');
             }
         }
         s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_header_version_reads_and_writes_back_unchanged() {
+        let rows = [
+            (HEADER_V1, "0,10,5,0,3,100,2,0\n1,11,6,1,-3,100,4,1\n", 8),
+            (
+                HEADER_V2,
+                "0,10,5,0,3,100,2,0,2\n1,11,6,1,-3,100,4,1,3\n",
+                9,
+            ),
+            (
+                HEADER,
+                "0,10,5,0,3,100,2,0,2,4\n1,11,6,1,-3,100,4,1,3,6\n",
+                10,
+            ),
+        ];
+        for (head, body, n) in rows {
+            let text = format!("{head}\n{body}");
+            let f = GrainsFile::parse(Path::new("g.csv"), &text, false).unwrap();
+            assert_eq!(f.columns.count(), n);
+            assert_eq!(f.columns.header(), head);
+            assert_eq!(f.to_text(), text);
+            let g = &f.runs[0].grains[1];
+            assert_eq!(g.lifetime_motion, if n == 10 { 6 } else { 0 });
+            assert_eq!(g.lifetime_contact, if n >= 9 { 3 } else { 0 });
+        }
+    }
+
+    #[test]
+    fn a_row_of_the_wrong_width_for_its_header_is_an_error_naming_the_line() {
+        let text = format!("{HEADER}\n0,10,5,0,3,100,2,0,2,4\n1,11,6,1,3,100,4,1,3\n");
+        let e = GrainsFile::parse(Path::new("g.csv"), &text, false).unwrap_err();
+        assert!(e.to_string().contains("g.csv:3"), "{e}");
     }
 }

@@ -196,24 +196,21 @@ impl Sweep {
     }
 
     /// The group's `grains.csv`: every run's rows, read (and checked) from its task. Every
-    /// task of a group must have the same header (the current one, or the one before the
-    /// `lifetime_contact` column), which the merged file carries.
+    /// task of a group must have the same header (the current one or an older one), which the
+    /// merged file carries.
     fn merge_piles(&self, gdir: &Path, done: &[usize]) -> Result<Vec<&'static str>, GmlgError> {
-        let mut out = GrainsFile {
-            contact: true,
-            runs: Vec::new(),
-        };
+        let mut out = GrainsFile::default();
         for (i, &n) in done.iter().enumerate() {
             let path = self.task_dir(n).join(driver::GRAINS);
             let f = GrainsFile::read(&path, false)?;
-            if i > 0 && f.contact != out.contact {
+            if i > 0 && f.columns != out.columns {
                 return Err(GmlgError::format(
                     &path,
                     1,
                     "another header than the group's first task",
                 ));
             }
-            out.contact = f.contact;
+            out.columns = f.columns;
             out.runs.push(RunGrains {
                 key: Some(self.key(n)),
                 grains: f.runs.into_iter().flat_map(|r| r.grains).collect(),

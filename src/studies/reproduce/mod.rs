@@ -196,9 +196,15 @@ pub fn run(
     let inputs = Inputs::read(&merged, LifetimeFrom::Injection)?;
     let analysis = analyze(&inputs, &AnalysisOptions::default(), &out)?;
     let v = verdicts(&o.out);
+    let pictures: Vec<_> = inputs
+        .groups()
+        .iter()
+        .map(crate::analysis::picture::picture)
+        .collect();
     let report = write_report(
         &o.out,
         &v,
+        &pictures,
         &commands,
         t0.elapsed().as_secs_f64(),
         o.full,

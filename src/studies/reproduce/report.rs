@@ -2,14 +2,18 @@
 //! of `analysis/` and the commands that made it.
 
 use super::verdicts::Verdict;
+use crate::analysis::picture::{DEFINITIONS, Picture, spill_decay};
 use crate::error::GmlgError;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-/// Write `report.md` with the verdicts, the plots found in `analysis/`, and the commands.
+/// Write `report.md` with the verdicts, the avalanche picture of every (L, p_mu), the plots
+/// found in `analysis/`, and the commands.
+#[allow(clippy::too_many_arguments)]
 pub fn write_report(
     dir: &Path,
     v: &[Verdict],
+    pictures: &[Picture],
     commands: &[String],
     seconds: f64,
     full: bool,
@@ -77,6 +81,9 @@ pub fn write_report(
             let _ = writeln!(s, "- {}: {}", r.id, r.note);
         }
     }
+    if !pictures.is_empty() {
+        picture_section(&mut s, pictures);
+    }
     let mut pngs: Vec<String> = std::fs::read_dir(dir.join("analysis"))
         .map(|rd| {
             rd.flatten()
@@ -100,4 +107,50 @@ pub fn write_report(
     let p = dir.join("report.md");
     crate::io::write_atomic(&p, s.as_bytes())?;
     Ok(p)
+}
+
+/// The avalanche picture as a table, and how P(M > 0) falls with L.
+fn picture_section(s: &mut String, pictures: &[Picture]) {
+    let pct = |x: f64| format!("{:.3} %", 100.0 * x);
+    let _ = writeln!(
+        s,
+        "\n## The avalanche picture\n\n| L | p_mu | runs × grains | P(M > 0) | outflow in big events | single-grain share | M: 99 % quantile / max of spills | empty bins of p(M) below the 99 % quantile | median T of spills |\n|---|---|---|---|---|---|---|---|---|"
+    );
+    for p in pictures {
+        let holes = if p.holes.is_empty() {
+            "none".to_string()
+        } else {
+            p.holes
+                .iter()
+                .map(|h| format!("[{:.1}, {:.1})", h.0, h.1))
+                .collect::<Vec<_>>()
+                .join(" ")
+        };
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} × {} | {}{} | {} | {} | {} / {} | {} | {} |",
+            p.size,
+            p.p_mu,
+            p.runs,
+            p.grains / p.runs.max(1),
+            pct(p.p_spill),
+            p.p_spill_sd
+                .map_or(String::new(), |sd| format!(" (sd {})", pct(sd))),
+            p.big_share.map_or("—".into(), |b| format!("{b:.2}")),
+            pct(p.single_share),
+            p.q99_spill.map_or("—".into(), |q| format!("{q:.0}")),
+            p.max_spill.map_or("—".into(), |q| format!("{q:.0}")),
+            holes,
+            p.spill_lifetime_median
+                .map_or("—".into(), |t| format!("{t:.0}")),
+        );
+    }
+    for d in spill_decay(pictures) {
+        let _ = writeln!(
+            s,
+            "\nP(M > 0) at p_mu = {} falls as L^-k over L = {:?}: k = {:.2} from the smallest to the largest L, {:.2} by least squares.",
+            d.p_mu, d.sizes, d.end_to_end, d.least_squares
+        );
+    }
+    let _ = writeln!(s, "\nDefinitions: {DEFINITIONS}.");
 }

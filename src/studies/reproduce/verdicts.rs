@@ -2,9 +2,11 @@
 //! reproduction and judged against the paper's value.
 
 use crate::analysis::inputs::{Group, Inputs, LifetimeFrom};
+use crate::analysis::report::WINDOW_RULE;
 use crate::analysis::{
-    Binning, CollapseOptions, SizeSamples, default_power_law_range, dissipated_exponent,
-    fit_collapse, fit_power_law, fit_stretched_exp, log_density, power_spectrum, spectral_peak,
+    Binning, CollapseOptions, SizeSamples, WindowedFit, default_power_law_range, fit_collapse,
+    fit_stretched_exp, log_density, mean, power_spectrum, quantile, spectral_peak,
+    windowed_power_law,
 };
 use crate::studies::criteria::{V1Judgement, drift_note, v5_verdict};
 use std::path::Path;
@@ -18,18 +20,6 @@ pub struct Verdict {
     pub measured: String,
     pub verdict: &'static str,
     pub note: String,
-}
-
-fn mean(v: &[f64]) -> f64 {
-    v.iter().sum::<f64>() / v.len().max(1) as f64
-}
-
-fn quantile(v: &[f64], q: f64) -> f64 {
-    let mut s: Vec<f64> = v.to_vec();
-    s.sort_by(|a, b| a.total_cmp(b));
-    s.get(((s.len() as f64 * q) as usize).min(s.len().saturating_sub(1)))
-        .copied()
-        .unwrap_or(f64::NAN)
 }
 
 /// The runs of an experiment's merged sweep (none when it has not been merged).
@@ -202,16 +192,42 @@ fn v2_v3(mass: &[Group]) -> Vec<Verdict> {
     ]
 }
 
+/// The power law of `samples` over the default range, judged by the window rule.
+fn windowed(samples: &[f64]) -> Option<WindowedFit> {
+    let b = Binning::default();
+    let pos: Vec<f64> = samples.iter().copied().filter(|&x| x > 0.0).collect();
+    let d = log_density(&pos, b);
+    let (lo, hi) = default_power_law_range(&pos, &d)?;
+    Some(windowed_power_law(&pos, lo, hi, b))
+}
+
+/// How a windowed power law compares with the paper's exponent `y ± err`: (agrees, text).
+fn against(w: &Option<WindowedFit>, y: f64, err: f64) -> (bool, String) {
+    match w {
+        None => (false, "— (default range under a factor of 4)".into()),
+        Some(w) => {
+            let near = w
+                .range_fit()
+                .is_some_and(|f| (f.exponent - y).abs() < 2.0 * (err + f.stderr));
+            let text = format!(
+                "{}; {}",
+                w.text(),
+                if w.holds {
+                    "the windows agree".to_string()
+                } else {
+                    format!("no power law: {}", w.why)
+                }
+            );
+            (w.holds && near, text)
+        }
+    }
+}
+
 /// V4: the lifetime exponent at the largest L and the collapse over the sizes.
 fn v4(sc: &[Group]) -> Verdict {
-    let b = Binning::default();
     let largest = sc.last();
-    let y = largest.and_then(|g| {
-        let all = g.column(1).concat();
-        let d = log_density(&all, b);
-        let (lo, hi) = default_power_law_range(&all, &d)?;
-        fit_power_law(&all, lo, hi, b)
-    });
+    let w = largest.and_then(|g| windowed(&g.column(1).concat()));
+    let (y_ok, y_text) = against(&w, 1.92, 0.05);
     let tg: Vec<SizeSamples> = sc
         .iter()
         .map(|g| SizeSamples {
@@ -226,34 +242,30 @@ fn v4(sc: &[Group]) -> Verdict {
             ..Default::default()
         },
     );
+    let col_ok = col.as_ref().is_some_and(|c| {
+        (c.lambda - 0.8).abs() < 2.0 * (0.02 + c.lambda_err)
+            && (c.alpha - 1.6).abs() < 2.0 * (0.04 + c.alpha_err)
+    });
     Verdict {
         id: "V4",
         result: "lifetime p(T, L), p_mu = 0.5",
         paper: "y = 1.92 ± 0.05; λ = 0.80 ± 0.02, α = 1.60 ± 0.04".into(),
         measured: format!(
-            "y = {} (L = {}); collapse {}",
-            y.as_ref().map_or("—".into(), |f| format!(
-                "{:.2} ± {:.2} over T in [{:.0}, {:.0}]",
-                f.exponent, f.stderr, f.xmin, f.xmax
-            )),
+            "y (L = {}): {y_text}; collapse {}",
             largest.map_or(0, |g| g.size),
             col.as_ref().map_or("—".into(), |c| format!(
                 "λ = {:.2} ± {:.2}, α = {:.2} ± {:.2}",
                 c.lambda, c.lambda_err, c.alpha, c.alpha_err
             ))
         ),
-        verdict: match (&y, &col) {
-            (Some(f), Some(c))
-                if (f.exponent - 1.92).abs() < 2.0 * (0.05 + f.stderr)
-                    && (c.lambda - 0.8).abs() < 2.0 * (0.02 + c.lambda_err)
-                    && (c.alpha - 1.6).abs() < 2.0 * (0.04 + c.alpha_err) =>
-            {
-                "reproduced"
-            }
-            (Some(f), _) if (f.exponent - 1.92).abs() < 2.0 * (0.05 + f.stderr) => "partly",
+        verdict: match (y_ok, col_ok) {
+            (true, true) => "reproduced",
+            (true, false) => "partly",
             _ => "not",
         },
-        note: "agreement within two combined standard errors".into(),
+        note: format!(
+            "y: maximum likelihood on the default range (density maximum to the 90% quantile) and on the range shifted half a decade down and up; {WINDOW_RULE}. 'reproduced': the power law holds with y within two combined standard errors of the paper's, and λ and α agree likewise; 'partly': y only"
+        ),
     }
 }
 
@@ -317,27 +329,16 @@ fn v6(fr: &[Group]) -> Verdict {
 /// V7: the exponent of the dissipated energy at the largest L.
 fn v7(sc: &[Group]) -> Verdict {
     let largest = sc.last();
-    let e =
-        largest.and_then(|g| dissipated_exponent(&g.column(3).concat(), None, Binning::default()));
+    let w = largest.and_then(|g| windowed(&g.column(3).concat()));
+    let (ok, text) = against(&w, 1.63, 0.06);
     Verdict {
         id: "V7",
         result: "dissipated energy",
         paper: "power law, exponent 1.63 ± 0.06".into(),
-        measured: e.as_ref().map_or("—".into(), |f| {
-            format!(
-                "{:.2} ± {:.2} over [{:.0}, {:.0}] (L = {})",
-                f.exponent,
-                f.stderr,
-                f.xmin,
-                f.xmax,
-                largest.map_or(0, |g| g.size)
-            )
-        }),
-        verdict: match &e {
-            Some(f) if (f.exponent - 1.63).abs() < 2.0 * (0.06 + f.stderr) => "reproduced",
-            _ => "not",
-        },
-        note: "maximum likelihood over the default range (peak of the density to its 90% quantile)"
-            .into(),
+        measured: format!("L = {}: {text}", largest.map_or(0, |g| g.size)),
+        verdict: if ok { "reproduced" } else { "not" },
+        note: format!(
+            "maximum likelihood over the default range (peak of the density to its 90% quantile) and the range shifted half a decade down and up; {WINDOW_RULE}; 'reproduced': it holds with the exponent within two combined standard errors of the paper's"
+        ),
     }
 }

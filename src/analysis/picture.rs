@@ -1,0 +1,319 @@
+//! The avalanche picture of pile runs, before any exponent is fitted: how often a grain
+//! spills anything through the rim, P(M > 0), at each L; how the outflow is shared between
+//! small events and big ones; how many grains only settle alone; where p(M) has holes; and
+//! the lifetimes of the events that spill. A pile whose grains stick at the summit and
+//! releases its mass in rare system-size failures shows here at once, whatever the fits say.
+
+use super::inputs::Group;
+use super::plot::{Kind, Panel, Series, plot, series};
+use super::report::{AnalysisOptions, Report, at_pmu, pick_pmu, pts};
+use super::stats::{log_density, mean, quantile};
+use crate::error::GmlgError;
+use serde::Serialize;
+use serde_json::json;
+use std::fmt::Write as _;
+
+/// An event is *big* when its droplet mass is at least this fraction of the run's mean pile
+/// mass.
+pub const BIG_EVENT_FRACTION: f64 = 0.05;
+/// Bins per decade of the grid on which holes in p(M) are looked for.
+pub const HOLE_BINS_PER_DECADE: f64 = 5.0;
+/// The quantile of M among spilling events up to which p(M) must have no hole.
+pub const HOLE_QUANTILE: f64 = 0.99;
+
+/// The definitions, as `analysis.json` states them.
+pub const DEFINITIONS: &str = "P(M>0): share of grains whose avalanche released mass through the rim (spread: standard deviation of the per-run shares); big share: share of all outflow carried by events with M >= 5% of the run's mean pile mass; single-grain share: share of grains with peak_movers = 1 and M = 0 (a lone grain settling); holes: empty bins [10^(k/5), 10^((k+1)/5)) holding at least one integer, among the spilling events' M, from the bin of M = 1 to the bin of their 99% quantile; decay exponent k of P(M>0) ~ L^-k: between the smallest and the largest L, and by least squares of ln P on ln L over all sizes";
+
+/// The avalanche picture of one (L, p_mu).
+#[derive(Clone, Debug, Serialize)]
+pub struct Picture {
+    pub size: usize,
+    pub p_mu: f64,
+    pub runs: usize,
+    pub grains: usize,
+    /// Grains whose avalanche spilled (M > 0).
+    pub spilling: usize,
+    /// P(M > 0) over all grains, and the standard deviation of the per-run shares (with two
+    /// runs or more).
+    pub p_spill: f64,
+    pub p_spill_sd: Option<f64>,
+    /// Share of the outflow carried by big events (`None`: nothing spilled).
+    pub big_share: Option<f64>,
+    /// Share of grains with one mover at most and nothing spilled.
+    pub single_share: f64,
+    /// The [`HOLE_QUANTILE`] quantile and the largest M among spilling events.
+    pub q99_spill: Option<f64>,
+    pub max_spill: Option<f64>,
+    /// Empty bins `[lo, hi)` of p(M) among spilling events below their 99 % quantile.
+    pub holes: Vec<(f64, f64)>,
+    /// Median lifetime of the spilling events.
+    pub spill_lifetime_median: Option<f64>,
+}
+
+/// Bin k of the hole grid holding `m` ≥ 1.
+fn hole_bin(m: f64) -> i64 {
+    (HOLE_BINS_PER_DECADE * m.log10() + 1e-9).floor() as i64
+}
+
+/// The empty bins of the hole grid among `spills` (all ≥ 1) from the bin of 1 to the bin of
+/// `upto`: bins that hold no integer are not holes.
+fn holes(spills: &[f64], upto: f64) -> Vec<(f64, f64)> {
+    if upto < 1.0 {
+        return vec![];
+    }
+    let present: std::collections::BTreeSet<i64> = spills
+        .iter()
+        .filter(|&&m| m >= 1.0)
+        .map(|&m| hole_bin(m))
+        .collect();
+    (0..=hole_bin(upto))
+        .filter_map(|k| {
+            let lo = 10f64.powf(k as f64 / HOLE_BINS_PER_DECADE);
+            let hi = 10f64.powf((k + 1) as f64 / HOLE_BINS_PER_DECADE);
+            let holds_integer = (lo - 1e-9).ceil() < hi - 1e-9;
+            (holds_integer && !present.contains(&k)).then_some((lo, hi))
+        })
+        .collect()
+}
+
+/// The avalanche picture of a group of runs.
+pub fn picture(g: &Group) -> Picture {
+    let (mut grains, mut spilling, mut single) = (0usize, 0usize, 0usize);
+    let (mut out_all, mut out_big) = (0.0, 0.0);
+    let mut spills = vec![];
+    let mut spill_t = vec![];
+    let mut shares = vec![];
+    for r in &g.runs {
+        let big = BIG_EVENT_FRACTION * mean(&r.mass);
+        let mut s = 0usize;
+        for k in 0..r.outflow.len() {
+            let m = r.outflow[k];
+            grains += 1;
+            if m > 0.0 {
+                s += 1;
+                spills.push(m);
+                spill_t.push(r.lifetime[k]);
+                out_all += m;
+                if m >= big {
+                    out_big += m;
+                }
+            } else if r.peak_movers[k] <= 1.0 {
+                single += 1;
+            }
+        }
+        spilling += s;
+        if !r.outflow.is_empty() {
+            shares.push(s as f64 / r.outflow.len() as f64);
+        }
+    }
+    let sd = (shares.len() >= 2).then(|| {
+        let m = mean(&shares);
+        (shares.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (shares.len() - 1) as f64).sqrt()
+    });
+    let q99 = (!spills.is_empty()).then(|| quantile(&spills, HOLE_QUANTILE));
+    Picture {
+        size: g.size,
+        p_mu: g.p_mu,
+        runs: g.runs.len(),
+        grains,
+        spilling,
+        p_spill: spilling as f64 / grains.max(1) as f64,
+        p_spill_sd: sd,
+        big_share: (out_all > 0.0).then(|| out_big / out_all),
+        single_share: single as f64 / grains.max(1) as f64,
+        q99_spill: q99,
+        max_spill: spills.iter().copied().reduce(f64::max),
+        holes: q99.map_or(vec![], |q| holes(&spills, q)),
+        spill_lifetime_median: (!spill_t.is_empty()).then(|| quantile(&spill_t, 0.5)),
+    }
+}
+
+/// How P(M > 0) falls with L at one p_mu: P ~ L^-k.
+#[derive(Clone, Debug, Serialize)]
+pub struct SpillDecay {
+    pub p_mu: f64,
+    pub sizes: Vec<usize>,
+    /// k between the smallest and the largest L.
+    pub end_to_end: f64,
+    /// k by least squares of ln P on ln L over all sizes.
+    pub least_squares: f64,
+}
+
+/// The decay of P(M > 0) with L for each p_mu with two sizes or more (sizes where nothing
+/// spilled are left out: ln 0).
+pub fn spill_decay(pics: &[Picture]) -> Vec<SpillDecay> {
+    let mut pmus: Vec<f64> = pics.iter().map(|p| p.p_mu).collect();
+    pmus.sort_by(|a, b| a.total_cmp(b));
+    pmus.dedup();
+    pmus.into_iter()
+        .filter_map(|pm| {
+            let mut at: Vec<&Picture> = pics
+                .iter()
+                .filter(|p| p.p_mu == pm && p.p_spill > 0.0)
+                .collect();
+            at.sort_by_key(|p| p.size);
+            if at.len() < 2 {
+                return None;
+            }
+            let (a, z) = (at[0], at[at.len() - 1]);
+            let k = -(z.p_spill / a.p_spill).ln() / (z.size as f64 / a.size as f64).ln();
+            let x: Vec<f64> = at.iter().map(|p| (p.size as f64).ln()).collect();
+            let y: Vec<f64> = at.iter().map(|p| p.p_spill.ln()).collect();
+            let ls = super::stats::linear_fit(&x, &y).map_or(k, |f| -f.1);
+            Some(SpillDecay {
+                p_mu: pm,
+                sizes: at.iter().map(|p| p.size).collect(),
+                end_to_end: k,
+                least_squares: ls,
+            })
+        })
+        .collect()
+}
+
+/// The share of a group's outflow carried by events of droplet mass ≥ x, for each distinct
+/// spilling M (rising): how the outflow is split between small and big events.
+pub fn outflow_by_size(g: &Group) -> Vec<(f64, f64)> {
+    let mut spills: Vec<f64> = g
+        .runs
+        .iter()
+        .flat_map(|r| r.outflow.iter().copied().filter(|&m| m > 0.0))
+        .collect();
+    spills.sort_by(|a, b| a.total_cmp(b));
+    let total: f64 = spills.iter().sum();
+    let mut out = vec![];
+    let mut above = total;
+    let mut i = 0;
+    while i < spills.len() {
+        let m = spills[i];
+        out.push((m, above / total));
+        while i < spills.len() && spills[i] == m {
+            above -= m;
+            i += 1;
+        }
+    }
+    out
+}
+
+/// The avalanche picture of every group: `avalanche_picture.csv`, the `avalanche_picture`
+/// entry of `analysis.json`, and `avalanche_picture.png` (P(M > 0) vs L per p_mu; p(T) of the
+/// spilling events per L and the share of outflow in events of droplet mass ≥ M, at the
+/// p_mu nearest `o.pmu`).
+pub(crate) fn fig_picture(
+    rep: &mut Report,
+    gs: &[Group],
+    o: &AnalysisOptions,
+) -> Result<(), GmlgError> {
+    let fig = "avalanche_picture";
+    if gs.is_empty() {
+        rep.skip(fig, "no pile runs among the inputs".into());
+        return Ok(());
+    }
+    let pics: Vec<Picture> = gs.iter().map(picture).collect();
+    let decay = spill_decay(&pics);
+    let opt = |v: Option<f64>| v.map_or(String::new(), |x| x.to_string());
+    let mut csv = String::from(
+        "L,p_mu,runs,grains,spilling,p_spill,p_spill_sd,big_share,single_share,q99_spill,max_spill,holes,spill_lifetime_median\n",
+    );
+    for p in &pics {
+        let holes: Vec<String> = p
+            .holes
+            .iter()
+            .map(|h| format!("{:.1}-{:.1}", h.0, h.1))
+            .collect();
+        let _ = writeln!(
+            csv,
+            "{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            p.size,
+            p.p_mu,
+            p.runs,
+            p.grains,
+            p.spilling,
+            p.p_spill,
+            opt(p.p_spill_sd),
+            opt(p.big_share),
+            p.single_share,
+            opt(p.q99_spill),
+            opt(p.max_spill),
+            holes.join(" "),
+            opt(p.spill_lifetime_median),
+        );
+    }
+    rep.csv(&format!("{fig}.csv"), &csv)?;
+    rep.put(
+        fig,
+        json!({"definitions": DEFINITIONS, "per_group": pics, "decay_with_size": decay}),
+    );
+
+    // Panel 1: P(M > 0) vs L, one series per p_mu, bars of ± one spread over runs.
+    let mut by_pmu: Vec<Series> = vec![];
+    for p in &pics {
+        let name = format!("p_mu = {}", p.p_mu);
+        if !by_pmu.iter().any(|s| s.name == name) {
+            by_pmu.push(series(name.clone(), vec![], Kind::LinePoints));
+        }
+        let s = by_pmu.iter_mut().find(|s| s.name == name).expect("added");
+        s.pts.push((p.size as f64, p.p_spill));
+        if let Some(sd) = p.p_spill_sd {
+            s.bars.push((
+                p.size as f64,
+                (p.p_spill - sd).max(p.p_spill * 0.1),
+                p.p_spill + sd,
+            ));
+        }
+    }
+    let mut panels = vec![Panel {
+        title: "grains that spill: P(M > 0) vs L".into(),
+        xlabel: "L".into(),
+        ylabel: "P(M > 0)".into(),
+        logx: true,
+        logy: true,
+        series: by_pmu,
+    }];
+    // Panels 2 and 3 at one p_mu.
+    if let Some(pm) = pick_pmu(gs, o.pmu, 2).or_else(|| pick_pmu(gs, o.pmu, 1)) {
+        let b = o.binning();
+        let mut life = vec![];
+        let mut share = vec![];
+        for g in at_pmu(gs, pm) {
+            let t: Vec<f64> = g
+                .runs
+                .iter()
+                .flat_map(|r| {
+                    r.lifetime
+                        .iter()
+                        .zip(&r.outflow)
+                        .filter(|(_, m)| **m > 0.0)
+                        .map(|(t, _)| *t)
+                })
+                .collect();
+            if !t.is_empty() {
+                let d = log_density(&t, b);
+                life.push(series(format!("L = {}", g.size), pts(&d), Kind::LinePoints));
+            }
+            let by = outflow_by_size(g);
+            if !by.is_empty() {
+                share.push(series(format!("L = {}", g.size), by, Kind::Line));
+            }
+        }
+        panels.push(Panel {
+            title: format!("lifetimes of spilling events, p_mu = {pm}"),
+            xlabel: "T".into(),
+            ylabel: "p(T | M > 0)".into(),
+            logx: true,
+            logy: true,
+            series: life,
+        });
+        panels.push(Panel {
+            title: format!("outflow in events of M or more, p_mu = {pm}"),
+            xlabel: "M".into(),
+            ylabel: "share of all outflow".into(),
+            logx: true,
+            logy: false,
+            series: share,
+        });
+    }
+    let n = panels.len();
+    plot(&rep.png(&format!("{fig}.png")), &panels, 1, n)?;
+    rep.done(fig, &[&format!("{fig}.csv")], &format!("{fig}.png"));
+    Ok(())
+}
