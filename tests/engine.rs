@@ -47,20 +47,45 @@ fn mass_is_exact_over_1e5_updates_in_a_closed_box_with_gravity_and_friction() {
     assert_eq!(w.totals().mass, m0);
 }
 
-#[test]
-fn momentum_is_exact_in_a_periodic_box_without_gravity() {
-    let r = rules(0.5, 0.5, 0.0);
+/// Momentum over 3000 updates of a periodic box without gravity, with `r`.
+fn momentum_kept(r: &Rules) -> bool {
     let mut w = World::new(48, 40, true).unwrap();
     let mut stepper = Stepper::new();
     w.fill_random(0.35, 0.15, 5).unwrap();
     let t0 = w.totals();
     assert_ne!(t0.momentum, (0, 0));
     for _ in 0..3000 {
-        stepper.step(&mut w, &r, 5);
+        stepper.step(&mut w, r, 5);
         let t = w.totals();
-        assert_eq!(t.momentum, t0.momentum);
         assert_eq!(t.mass, t0.mass);
+        if t.momentum != t0.momentum {
+            return false;
+        }
     }
+    true
+}
+
+#[test]
+fn momentum_is_exact_in_a_periodic_box_without_gravity_except_where_an_exchange_is_inelastic() {
+    // Collisions keep momentum whatever p_k, and so does every bond outcome but one: the
+    // inelastic exchange with a loose node (bond.rules, case exchange: 1-p_k -> R R), the one
+    // named departure (rules/README.md). With p_k = 1 it never happens; the frozen base rule
+    // set (an exchange that is always elastic) keeps momentum at p_k = 0.5.
+    assert!(momentum_kept(&rules(1.0, 0.5, 0.0)));
+    let base = Rules::load(
+        Some(&common::fixture("rules/base")),
+        Params {
+            p_k: 0.5,
+            p_mu: 0.5,
+            p_g: 0.0,
+        },
+    )
+    .unwrap();
+    assert!(momentum_kept(&base));
+    assert!(
+        !momentum_kept(&rules(0.5, 0.5, 0.0)),
+        "the inelastic exchange should lose momentum in a loose gas"
+    );
 }
 
 #[test]

@@ -102,8 +102,10 @@ fn same_seed_same_grains_csv_on_1_and_2_threads_and_after_resume() {
 #[test]
 fn lifetime_from_contact_leaves_out_only_the_free_fall() {
     // The grain is injected drop_height rows above the surface of its column and falls
-    // straight down; the pile is untouched until it arrives, so the free flight lasts at most
-    // drop_height updates, and at least drop_height - 1 (the surface node's upper half-bond).
+    // straight down; the pile is untouched until it arrives, so the free flight lasts at
+    // least drop_height - 1 updates (the surface node's upper half-bond), longer when the
+    // surface turns it aside without disturbing the pile (it rolls off a perch or is sent
+    // back up from a pocket).
     let r = rules(0.5);
     let mut p = Pile::new(PileConfig::new(12, 9)).unwrap();
     let d = p.cfg.drop_height as u64;
@@ -116,7 +118,7 @@ fn lifetime_from_contact_leaves_out_only_the_free_fall() {
         assert!(rec.lifetime_contact >= 1, "grain {}", rec.grain);
         let flight = rec.lifetime - rec.lifetime_contact;
         assert!(
-            (d - 1..=d).contains(&flight),
+            flight >= d - 1,
             "grain {}: free flight of {flight} updates",
             rec.grain
         );

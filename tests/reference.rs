@@ -14,7 +14,7 @@ const DEVIATIONS: &[(&str, &str, &str)] = &[
     (
         "bond",
         "M R bulk(Y)",
-        "MODEL.md §5.4 sets the rest particle off with 1-p_mu; rules/bond.rules (case set_off) uses (1-p_mu)*p_g: at the literal rate friction survivors empty the pile from below and low p_mu gives a flat layer (docs/CALIBRATION.md, round 2)",
+        "MODEL.md §5.4 sets the rest particle off with 1-p_mu; rules/bond.rules (case set_off) uses p_k*p_g: the impact must be elastic and give the held grain a gravity-scale push; at the literal rate friction survivors empty the pile from below and low p_mu gives a flat layer (docs/CALIBRATION.md, rounds 2 and 12)",
     ),
     (
         "bond",
@@ -25,6 +25,46 @@ const DEVIATIONS: &[(&str, &str, &str)] = &[
         "bond",
         "M W",
         "MODEL.md §5.2 stops a mover against solid geometry with p_mu and bounces it back with 1-p_mu; rules/bond.rules (case wall) always stops it (the momentum goes into the wall): at low p_mu the bouncing movers keep a silo's pile fluidized and its angle of repose fell to 26-27° at p_mu 0.1, below the paper's 30° floor (docs/CALIBRATION.md, round 9)",
+    ),
+    (
+        "bond",
+        "M R false false",
+        "MODEL.md §5.4 exchanges a mover and a rest particle of a node that is not bulk; rules/bond.rules (case exchange) does so with p_k and stops both with 1-p_k, which does not conserve momentum: an inelastic impact on an unsupported, packed grain; without it a loose packed region is a lossless Newton's cradle and the pile fails in system-size slabs (docs/CALIBRATION.md, round 12)",
+    ),
+    (
+        "bond",
+        "M R true false",
+        "the exchange deviation above, X bulk",
+    ),
+    (
+        "bond",
+        "R M false false",
+        "the X↔Y image of the exchange deviation",
+    ),
+    (
+        "bond",
+        "R M false true",
+        "the X↔Y image of the exchange deviation, Y bulk",
+    ),
+];
+
+/// Cases the paper does not have, each with its reason: the reference below models them as
+/// the rule files state them (so they are checked, not skipped), and they are named here.
+const EXTENSIONS: &[(&str, &str, &str)] = &[
+    (
+        "gravity",
+        "a lone falling grain over an occupied node at a perch: lands with p_mu, else rolls toward the open side (land_roll)",
+        "the paper's friction where a falling grain touches the surface; without it a grain stops at its first contact whatever p_mu and grains stick at the summit (docs/CALIBRATION.md, round 12)",
+    ),
+    (
+        "gravity",
+        "a lone falling grain over an occupied node in a pocket: trapped with p_mu, else sent back up along either upper diagonal (land_pocket)",
+        "the paper reads friction as the probability for a grain to get trapped in a local surface minimum (docs/CALIBRATION.md, round 12)",
+    ),
+    (
+        "friction",
+        "a lone mover arriving at a perched bulk node disturbs it whether it stops or passes (perch_impact_*)",
+        "a perched grain is in a marginal equilibrium that any impact breaks; with it small flows reach the rim at large L (docs/CALIBRATION.md, round 12)",
     ),
 ];
 
@@ -197,6 +237,33 @@ fn ref_gravity(s: NodeState, ctx: u8, x: [f64; 3]) -> Dist {
         }
     };
     let g = x[2];
+    // A lone falling grain (nothing else in the node) over an occupied node: at a perch
+    // (one lower diagonal supports) it lands with p_mu, else rolls toward the open side; in
+    // a pocket (both support) it is trapped with p_mu, else sent back up along either upper
+    // diagonal (gravity.rules, cases land_roll and land_pocket).
+    if s.node == 1 << 3 && s.hb == 0 && ctx & CTX_EMPTY_S == 0 {
+        let (se, sw) = (ctx & CTX_SUP_SE != 0, ctx & CTX_SUP_SW != 0);
+        let mu = x[1];
+        let mut d = Dist::new();
+        let mut put = |node: u8, p: f64| *d.entry(st(node, 0).encode(false)).or_default() += p;
+        match (se, sw) {
+            (false, true) => {
+                put(1 << 3, mu);
+                put(1 << 2, 1.0 - mu);
+            }
+            (true, false) => {
+                put(1 << 3, mu);
+                put(1 << 4, 1.0 - mu);
+            }
+            (true, true) => {
+                put(1 << 3, mu);
+                put(1 << 1, (1.0 - mu) / 2.0);
+                put(1 << 5, (1.0 - mu) / 2.0);
+            }
+            (false, false) => put(1 << 3, 1.0),
+        }
+        return d;
+    }
     let movers: Vec<usize> = (0..6).filter(|d| s.node & (1 << d) != 0).collect();
     let mut after_movers: Vec<(NodeState, f64)> = Vec::new();
     for mask in 0u32..(1 << movers.len()) {
@@ -302,6 +369,10 @@ fn deviations_are_named_with_reasons() {
     for (f, i, why) in DEVIATIONS {
         assert!(!why.is_empty(), "{f} {i} deviates without a reason");
         println!("deliberate deviation: {f} '{i}': {why}");
+    }
+    for (f, what, why) in EXTENSIONS {
+        assert!(!why.is_empty(), "{f}: {what} without a reason");
+        println!("extension: {f}: {what}: {why}");
     }
 }
 
@@ -441,19 +512,14 @@ fn bond_table_matches_model() {
 }
 
 /// The support criteria as `rules/support.rules` states them (a calibrated choice, see
-/// docs/CALIBRATION.md): pocket (both lower diagonals firm) → bulk; undisturbed, both lower
-/// diagonals in contact (firm or fluidized bulk) → bulk (round 10), with 1 − p_mu² when one
-/// of them is fluidized, else loose (round 11); undisturbed, resting on a strong node below,
-/// one firm diagonal and no bulk on the other → perched; else loose. A fluidized flag
-/// persists with 1 − p_g(1 − p_mu²) per update (round 11).
-/// The probability of bulk as a function of p_mu, for a support case that draws one.
-type BulkAt = fn(f64) -> f64;
-
+/// docs/CALIBRATION.md): pocket (both lower diagonals firm) → bulk; undisturbed, resting on a
+/// strong node below, one firm diagonal and no bulk on the other → perched; else loose (a
+/// fluidized contact is no support). A fluidized flag persists with 1 − p_g per update.
 #[test]
 fn support_table_matches_model() {
     let set = gmlg::engine::builtin::tables();
     for x in POINTS {
-        let want = 1.0 - x[2] * (1.0 - x[1] * x[1]);
+        let want = 1.0 - x[2];
         let got = set.exprs[set.persist as usize].eval(x);
         assert!((got - want).abs() < 1e-12, "persist at {x:?}: {got}");
     }
@@ -466,20 +532,16 @@ fn support_table_matches_model() {
         let name = |c: u8| CLASS_NAMES[c as usize];
         let firm = |c: u8| matches!(name(c), "solid" | "bulk" | "perched");
         let strong = |c: u8| matches!(name(c), "solid" | "bulk");
-        let contact = |c: u8| firm(c) || matches!(name(c), "fbulk" | "fperched");
-        // The outcome (1 bulk, 2 perched, 0 loose) and, for the fluidized pocket, the
-        // probability of bulk at p_mu.
-        let (want, p_bulk): (u32, Option<BulkAt>) = if firm(se) && firm(sw) {
-            (1, None)
-        } else if !fluid && contact(se) && contact(sw) {
-            (1, Some(|mu| 1.0 - mu * mu))
+        // The outcome: 1 bulk, 2 perched, 0 loose.
+        let want: u32 = if firm(se) && firm(sw) {
+            1
         } else if !fluid
             && strong(s)
             && (firm(se) && name(sw) == "none" || firm(sw) && name(se) == "none")
         {
-            (2, None)
+            2
         } else {
-            (0, None)
+            0
         };
         let what = format!(
             "support fluid={fluid} SE={} S={} SW={}",
@@ -489,18 +551,8 @@ fn support_table_matches_model() {
         );
         for x in POINTS {
             let d = table_dist(set, &set.support, i, x).expect("entry");
-            match p_bulk {
-                None => {
-                    assert_eq!(d.len(), 1, "{what} is probabilistic at {x:?}: {d:?}");
-                    assert_eq!(*d.keys().next().unwrap(), want, "{what}");
-                }
-                Some(f) => {
-                    let b = d.get(&1).copied().unwrap_or(0.0);
-                    let l = d.get(&0).copied().unwrap_or(0.0);
-                    assert!((b - f(x[1])).abs() < 1e-12, "{what} at {x:?}: {d:?}");
-                    assert!((b + l - 1.0).abs() < 1e-12, "{what} at {x:?}: {d:?}");
-                }
-            }
+            assert_eq!(d.len(), 1, "{what} is probabilistic at {x:?}: {d:?}");
+            assert_eq!(*d.keys().next().unwrap(), want, "{what}");
         }
         checked += 1;
     }
@@ -568,11 +620,64 @@ fn the_named_wall_deviation_is_what_the_rules_say() {
 fn the_named_bond_deviation_is_what_the_rules_say() {
     let set = gmlg::engine::builtin::tables();
     for x in POINTS {
-        let s = (1.0 - x[1]) * x[2];
+        let s = x[0] * x[2];
         let d = table_dist(set, &set.bond, bond_index(SIDE_M, SIDE_R, false, true), x).unwrap();
         assert!((d[&bond_out(SIDE_R, SIDE_R, false, false)] - (1.0 - s)).abs() < 1e-12);
         assert!((d[&bond_out(SIDE_R, SIDE_A, false, true)] - s).abs() < 1e-12);
         let d = table_dist(set, &set.bond, bond_index(SIDE_R, SIDE_M, true, false), x).unwrap();
         assert!((d[&bond_out(SIDE_A, SIDE_R, true, false)] - s).abs() < 1e-12);
     }
+}
+
+#[test]
+fn the_named_exchange_deviation_is_what_the_rules_say() {
+    let set = gmlg::engine::builtin::tables();
+    for x in POINTS {
+        for bx in [false, true] {
+            let d = table_dist(set, &set.bond, bond_index(SIDE_M, SIDE_R, bx, false), x).unwrap();
+            assert_eq!(d.len(), 2, "{d:?}");
+            assert!((d[&bond_out(SIDE_R, SIDE_A, false, false)] - x[0]).abs() < 1e-12);
+            assert!((d[&bond_out(SIDE_R, SIDE_R, false, false)] - (1.0 - x[0])).abs() < 1e-12);
+            let d = table_dist(set, &set.bond, bond_index(SIDE_R, SIDE_M, false, bx), x).unwrap();
+            assert!((d[&bond_out(SIDE_A, SIDE_R, false, false)] - x[0]).abs() < 1e-12);
+        }
+    }
+}
+
+/// The friction rules' one context-dependent case: a lone mover arriving at a perched bulk
+/// node (one lower diagonal supports, the other does not) stops with p_mu or passes, as Fig. 2
+/// says, and disturbs the node either way. Everywhere else the table is Fig. 2's.
+#[test]
+fn friction_at_a_perched_node_disturbs_it_whether_the_mover_stops_or_passes() {
+    let set = gmlg::engine::builtin::tables();
+    let mut perched = 0;
+    for ctx in [0, CTX_SUP_SE, CTX_SUP_SW, CTX_SUP_SE | CTX_SUP_SW] {
+        let perch = (ctx == CTX_SUP_SE) || (ctx == CTX_SUP_SW);
+        for i in 0..NODE_INPUTS {
+            let s = NodeState::from_index(i);
+            if !s.valid_arrived() {
+                continue;
+            }
+            let fi = set.friction.ctx_index(ctx) * NODE_INPUTS + i;
+            for x in POINTS {
+                let mut want = ref_friction(s, x);
+                if perch && s.movers().count_ones() == 1 {
+                    want = want
+                        .into_iter()
+                        .map(|(k, p)| (k | OUT_FLUIDIZE, p))
+                        .collect();
+                    perched += 1;
+                }
+                if let Some(e) = compare(
+                    "friction",
+                    format!("{} ctx {ctx}", s.notation()),
+                    table_dist(set, &set.friction, fi, x),
+                    want,
+                ) {
+                    panic!("{e}");
+                }
+            }
+        }
+    }
+    assert!(perched > 0);
 }

@@ -128,7 +128,19 @@ fn tick(v: f64, log: bool) -> String {
     }
 }
 
-fn draw_panel(area: &DrawingArea<BitMapBackend, Shift>, p: &Panel) -> Result<(), String> {
+/// A panel's points in plot coordinates (log10 on log axes), without what cannot be drawn:
+/// per series its runs of line points (a missing point ends a run), all its points, its error
+/// bars; the padded ranges and the legend's corner.
+struct Layout {
+    runs: Vec<Vec<Vec<(f64, f64)>>>,
+    tr: Vec<Vec<(f64, f64)>>,
+    bars: Vec<Vec<(f64, f64, f64)>>,
+    x: (f64, f64),
+    y: (f64, f64),
+    legend_at: SeriesLabelPosition,
+}
+
+fn layout(p: &Panel) -> Layout {
     let tx = |v: f64| if p.logx { v.log10() } else { v };
     let ty = |v: f64| if p.logy { v.log10() } else { v };
     let ok = |x: f64, y: f64| {
@@ -199,6 +211,25 @@ fn draw_panel(area: &DrawingArea<BitMapBackend, Shift>, p: &Panel) -> Result<(),
     };
     let ((x0, x1), (y0, y1)) = (pad(x0, x1), pad(y0, y1));
     let legend_at = legend_corner(all.iter().copied(), (x0, x1), (y0, y1));
+    Layout {
+        runs,
+        tr,
+        bars,
+        x: (x0, x1),
+        y: (y0, y1),
+        legend_at,
+    }
+}
+
+fn draw_panel(area: &DrawingArea<BitMapBackend, Shift>, p: &Panel) -> Result<(), String> {
+    let Layout {
+        runs,
+        tr,
+        bars,
+        x: (x0, x1),
+        y: (y0, y1),
+        legend_at,
+    } = layout(p);
     let e = |e: DrawingAreaErrorKind<_>| e.to_string();
     let mut ch = ChartBuilder::on(area)
         .caption(&p.title, ("sans-serif", 20))

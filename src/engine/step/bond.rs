@@ -3,13 +3,15 @@
 //! next tile's first column go to a spill buffer, so no two tiles write the same byte.
 
 use super::active::{BLOCK, BlockMask, ON, tile_segments};
+use super::bond_io::{BOND_APPLY, BondIn, ColPlan, TileOut};
+#[cfg(target_arch = "x86_64")]
+use super::bond_io::{BondTables, GENERAL};
 use super::bulk::B_BULK;
 #[cfg(target_arch = "x86_64")]
 use super::simd;
 use super::{Plan, TILE_COLS};
 use crate::engine::geometry::Geo;
 use crate::engine::rng::{Stream, stream};
-use crate::engine::rules::Rules;
 use crate::engine::world::{GEOM, SINK, SOLID};
 use crate::ruleset::lattice::*;
 use rayon::prelude::*;
@@ -27,7 +29,7 @@ pub(super) fn stage(
     let g = p.g;
     let chunk = TILE_COLS * g.h;
     #[cfg(target_arch = "x86_64")]
-    let simd_tables = p.simd.then(|| simd::BondTables::new(&p.rules.bond));
+    let simd_tables = p.simd.then(|| BondTables::new(&p.rules.bond));
     let bin = BondIn {
         g,
         rules: p.rules,
@@ -81,35 +83,6 @@ pub(super) fn stage(
     ([lookups, draws], vector)
 }
 
-pub(super) struct TileOut<'a> {
-    /// Bond lookups and random draws of this tile.
-    pub(super) counts: [u64; 2],
-    /// Of the lookups, those done by the AVX-512 pass.
-    pub(super) vector: u64,
-    pub(super) n: &'a mut [u8],
-    pub(super) h: &'a mut [u8],
-    pub(super) spill: &'a mut [[u8; 2]],
-    pub(super) c0: usize,
-    pub(super) ncols: usize,
-    pub(super) hgt: usize,
-    pub(super) width: usize,
-}
-
-impl TileOut<'_> {
-    #[inline(always)]
-    pub(super) fn put(&mut self, i: usize, j: usize, nbits: u8, hbits: u8) {
-        if i >= self.c0 && i < self.c0 + self.ncols {
-            let l = (i - self.c0) * self.hgt + j;
-            self.n[l] |= nbits;
-            self.h[l] |= hbits;
-        } else {
-            debug_assert_eq!(i, (self.c0 + self.ncols) % self.width);
-            self.spill[j][0] |= nbits;
-            self.spill[j][1] |= hbits;
-        }
-    }
-}
-
 #[inline(always)]
 fn side(n: u8, h: u8, d: usize) -> u8 {
     if n & (1 << d) != 0 {
@@ -134,24 +107,6 @@ fn apply_side(o: &mut TileOut, i: usize, j: usize, d: usize, s: u32, fl: bool) {
             }
         }
     }
-}
-
-/// What the bond stage reads: the state after the node stage (`mid_*`), the bulk values,
-/// whether empty bonds may be skipped (`Rules::skip_empty_bonds`), and the active-region mask.
-#[derive(Clone, Copy)]
-pub(super) struct BondIn<'a> {
-    pub(super) g: Geo,
-    pub(super) rules: &'a Rules,
-    pub(super) mid_n: &'a [u8],
-    pub(super) mid_h: &'a [u8],
-    pub(super) bulk: &'a [u8],
-    pub(super) skip_empty: bool,
-    pub(super) mask: Option<&'a BlockMask>,
-    /// A dense lattice (see `World::dense`): empty bonds are looked up, not skipped.
-    pub(super) dense: bool,
-    /// The AVX-512 pass's tables, when it runs (full updates on a CPU that has it).
-    #[cfg(target_arch = "x86_64")]
-    pub(super) simd: Option<&'a simd::BondTables>,
 }
 
 #[inline(never)]
@@ -192,11 +147,11 @@ fn bond_tile(b: &BondIn, o: &mut TileOut, rng: &mut Stream) {
             let col = ColPlan::new(g, c0, ncols, i);
             let fl = &mut flags[(i - c0) * g.h..][..g.h];
             if col.jlo >= col.jhi {
-                fl.fill(simd::GENERAL);
+                fl.fill(GENERAL);
                 continue;
             }
-            fl[..col.jlo].fill(simd::GENERAL);
-            fl[col.jhi..].fill(simd::GENERAL);
+            fl[..col.jlo].fill(GENERAL);
+            fl[col.jhi..].fill(GENERAL);
             // SAFETY: `b.simd` is only set when the CPU has AVX-512 F, BW and VBMI.
             unsafe { simd::bond_column(b, t, o, i, &col, base, fl) };
         }
@@ -206,7 +161,7 @@ fn bond_tile(b: &BondIn, o: &mut TileOut, rng: &mut Stream) {
             for (j, &f) in fl.iter().enumerate().take(jb).skip(ja) {
                 match f {
                     0 => {}
-                    simd::GENERAL => bond_row(b, o, rng, &col, base, i, j),
+                    GENERAL => bond_row(b, o, rng, &col, base, i, j),
                     f => bond_fast_drawn(b, o, rng, &col, base, i * g.h + j, f),
                 }
             }
@@ -217,34 +172,6 @@ fn bond_tile(b: &BondIn, o: &mut TileOut, rng: &mut Stream) {
         let col = ColPlan::new(g, c0, ncols, i);
         for j in ja..jb {
             bond_row(b, o, rng, &col, base, i, j);
-        }
-    }
-}
-
-/// How the bond stage treats a column of a tile: rows jlo..jhi of a fast column take the
-/// fast path (all six neighbours on the lattice without wrapping, bonds 0..2 ending inside
-/// the tile), the others the general one; both draw the same random numbers in the same order.
-pub(super) struct ColPlan {
-    pub(super) jlo: usize,
-    pub(super) jhi: usize,
-    /// Index offsets of the neighbours in directions 0..2.
-    pub(super) off: [usize; 3],
-    pub(super) left_edge: bool,
-    pub(super) odd: usize,
-}
-
-impl ColPlan {
-    #[inline(always)]
-    pub(super) fn new(g: Geo, c0: usize, ncols: usize, i: usize) -> ColPlan {
-        let fast = i >= 1 && i + 1 < g.w && i + 1 < c0 + ncols && g.h >= 2;
-        let (jlo, jhi) = if fast { (1, g.h - 1) } else { (g.h, g.h) };
-        let odd = i & 1;
-        ColPlan {
-            jlo,
-            jhi,
-            off: [1, g.h + odd, g.h + odd - 1],
-            left_edge: i.is_multiple_of(BLOCK),
-            odd,
         }
     }
 }
@@ -312,39 +239,6 @@ fn keep_static_rests(g: Geo, m: &BlockMask, mid_h: &[u8], o: &mut TileOut, i: us
         }
     }
 }
-
-/// What one bond outcome code (6 bits) ORs into the two nodes of a bond in direction `d`:
-/// (X movers/flag, X half-bonds, Y movers/flag, Y half-bonds).
-const fn bond_apply_table() -> [[[u8; 4]; 64]; 3] {
-    // One side's (movers/flag, half-bonds) for outcome `side`: A brings a mover with velocity
-    // `arrive`, R leaves a rest particle on half-bond `rest`.
-    const fn side_apply(side: u8, fl: bool, arrive: usize, rest: usize) -> [u8; 2] {
-        let mut e = [0u8; 2];
-        if side == SIDE_A {
-            e[0] = 1 << arrive;
-        } else if side == SIDE_R {
-            e[1] = 1 << rest;
-        }
-        if fl {
-            e[0] |= FLUID;
-        }
-        e
-    }
-    let mut t = [[[0u8; 4]; 64]; 3];
-    let mut d = 0;
-    while d < 3 {
-        let mut c = 0;
-        while c < 64 {
-            let x = side_apply((c & 3) as u8, c & 16 != 0, opp(d), d);
-            let y = side_apply(((c >> 2) & 3) as u8, c & 32 != 0, d, opp(d));
-            t[d][c] = [x[0], x[1], y[0], y[1]];
-            c += 1;
-        }
-        d += 1;
-    }
-    t
-}
-pub(super) static BOND_APPLY: [[[u8; 4]; 64]; 3] = bond_apply_table();
 
 /// The bonds of an inner, non-solid node X (index `x`) in the directions d of `which` (bit
 /// d; 7: all three, 0..2), whose neighbours lie at `x + off[d]` in the same tile.

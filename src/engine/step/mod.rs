@@ -9,6 +9,7 @@
 
 mod active;
 mod bond;
+mod bond_io;
 mod bulk;
 mod memory;
 mod node;

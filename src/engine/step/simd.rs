@@ -14,54 +14,20 @@
 //! (`tests/engine.rs`). The scalar code is the portable fallback.
 
 use super::StageCounts;
-use super::bond::{BOND_APPLY, BondIn, ColPlan, TileOut};
+use super::bond_io::{BondIn, BondTables, ColPlan, DRAWS, GENERAL, TileOut};
 use super::bulk::B_BULK;
 use crate::engine::geometry::Geo;
 use crate::engine::rules::Rules;
 use crate::engine::world::{GEOM, SOLID};
 use crate::ruleset::lattice::{FLUID, MOVERS, OUT_FLUIDIZE, opp};
-use crate::ruleset::tables::{DET, INVALID};
+use crate::ruleset::tables::DET;
 use std::arch::x86_64::*;
-
-/// Flag of a node that takes the scalar path whole (bits 0..2 of a flag: its bonds 0..2
-/// whose entries draw).
-pub(super) const GENERAL: u8 = 8;
 
 /// Whether this CPU can run the AVX-512 bond pass.
 pub(super) fn available() -> bool {
     is_x86_feature_detected!("avx512f")
         && is_x86_feature_detected!("avx512bw")
         && is_x86_feature_detected!("avx512vbmi")
-}
-
-/// The bond table as 64 bytes (outcome code of a certain entry, `DRAWS` for an entry that
-/// draws or is invalid), and `BOND_APPLY` transposed into 64-byte tables per direction and
-/// output byte.
-pub(super) struct BondTables {
-    code: [u8; 64],
-    apply: [[[u8; 64]; 4]; 3],
-}
-
-const DRAWS: u8 = 0x80;
-
-impl BondTables {
-    pub(super) fn new(bond: &crate::engine::rules::Lookup) -> BondTables {
-        let mut code = [DRAWS; 64];
-        for (c, &e) in code.iter_mut().zip(&bond.entries) {
-            if e & DET != 0 && e != INVALID {
-                *c = (e & 63) as u8;
-            }
-        }
-        let mut apply = [[[0u8; 64]; 4]; 3];
-        for (d, per_d) in apply.iter_mut().enumerate() {
-            for (p, t) in per_d.iter_mut().enumerate() {
-                for (c, v) in t.iter_mut().enumerate() {
-                    *v = BOND_APPLY[d][c][p];
-                }
-            }
-        }
-        BondTables { code, apply }
-    }
 }
 
 #[inline]
