@@ -250,6 +250,14 @@ impl GmlgError {
                 | ErrorKind::ToolMissing { .. }
         )
     }
+    /// An output directory that cannot be used.
+    pub fn output_dir(path: &std::path::Path, problem: OutputProblem) -> Self {
+        ErrorKind::OutputDir {
+            path: path.to_path_buf(),
+            problem,
+        }
+        .into()
+    }
     /// A setting outside what a run can do.
     pub fn setting(setting: Setting, value: impl fmt::Display, reason: impl Into<String>) -> Self {
         ErrorKind::Setting {

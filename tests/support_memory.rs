@@ -56,6 +56,9 @@ fn without_memory_runs_are_unchanged() {
         "0",
         "--pmu",
         "0.34",
+        // The parameters the pinned hashes were made with.
+        "--pg",
+        "0.2",
         "--threads",
         "1",
         "--quiet",

@@ -6,7 +6,10 @@
 use super::collapse::{CollapseFit, CollapseOptions, SizeSamples, fit_collapse};
 use super::inputs::{Group, SiloRun};
 use super::plot::{Kind, Panel, Series, plot, series};
-use super::report::{AnalysisOptions, Report, at_pmu, density_rows, pick_pmu, power_law_json, pts};
+use super::report::{
+    AnalysisOptions, NO_PILES, Report, at_pmu, density_rows, pick_pmu, power_law_json, pts,
+    scaling_pmu,
+};
 use super::spectra::{power_spectrum, spectral_peak};
 use super::stats::{Binning, log_density};
 use super::stretched::fit_stretched_exp;
@@ -92,8 +95,8 @@ pub(crate) fn fig6_fig7_mass(
     let mut spectra_json = vec![];
     match pick_pmu(gs, o.pmu_mass, 1) {
         None => {
-            rep.skip("fig6_mass", "no pile runs among the inputs".into());
-            rep.skip("fig7_spectra", "no pile runs among the inputs".into());
+            rep.skip("fig6_mass", NO_PILES.into());
+            rep.skip("fig7_spectra", NO_PILES.into());
         }
         Some(pm) => {
             let g = at_pmu(gs, pm);
@@ -200,7 +203,7 @@ pub(crate) fn fig8_fig9_collapse(
     o: &AnalysisOptions,
 ) -> Result<(), GmlgError> {
     // Fig. 8, 9, 12: lifetime, droplets, dissipation at p_mu ≈ o.pmu.
-    let pc = pick_pmu(gs, o.pmu, 2).or_else(|| pick_pmu(gs, o.pmu, 1));
+    let pc = scaling_pmu(gs, o.pmu);
     let b = o.binning();
     let copt = CollapseOptions {
         binning: b,
@@ -214,7 +217,7 @@ pub(crate) fn fig8_fig9_collapse(
         (2, "droplets", "fig9_droplets", "M", o.m_range),
     ] {
         let Some(p) = pc else {
-            rep.skip(fig, "no pile runs among the inputs".into());
+            rep.skip(fig, NO_PILES.into());
             continue;
         };
         let g = at_pmu(gs, p);
@@ -408,93 +411,88 @@ pub(crate) fn fig10_stretched(
     gs: &[Group],
     o: &AnalysisOptions,
 ) -> Result<(), GmlgError> {
-    let pc = pick_pmu(gs, o.pmu, 2).or_else(|| pick_pmu(gs, o.pmu, 1));
+    let Some(p) = scaling_pmu(gs, o.pmu) else {
+        rep.skip("fig10_stretched", NO_PILES.into());
+        return Ok(());
+    };
     let b = o.binning();
-    // Fig. 10: stretched exponential of the droplets at the smallest L.
-    match pc {
-        None => rep.skip("fig10_stretched", "no pile runs among the inputs".into()),
-        Some(p) => {
-            let g = at_pmu(gs, p);
-            let gr = g[0];
-            let s = gr.column(2).concat();
-            let d = log_density(&s, b);
-            match fit_stretched_exp(&d, 1.0, f64::INFINITY, o.gamma) {
-                None => {
-                    rep.skip(
-                        "fig10_stretched",
-                        format!("fewer than 5 droplet bins at L = {}", gr.size),
-                    );
-                    rep.put(
-                        "stretched_exponential",
-                        json!({"skipped": "fewer than 5 droplet bins", "size": gr.size}),
-                    );
-                }
-                Some(f) => {
-                    let mut csv =
-                        String::from("L,p_mu,M,density,count,fit_gamma_free,fit_gamma_fixed\n");
-                    let free = |m: f64| (f.ln_amplitude - f.c * m.powf(f.gamma)).exp();
-                    let fixed =
-                        |m: f64| (f.ln_amplitude_fixed - f.c_fixed * m.powf(f.gamma_fixed)).exp();
-                    for i in 0..d.x.len() {
-                        let _ = writeln!(
-                            csv,
-                            "{},{},{},{},{},{},{}",
-                            gr.size,
-                            p,
-                            d.x[i],
-                            d.density[i],
-                            d.count[i],
-                            free(d.x[i]),
-                            fixed(d.x[i])
-                        );
-                    }
-                    rep.csv("fig10_stretched.csv", &csv)?;
-                    let xs: Vec<f64> = d.x.clone();
-                    plot(
-                        &rep.png("fig10_stretched.png"),
-                        &[Panel {
-                            title: format!(
-                                "Fig. 10: droplets L = {}, p_mu = {p}: exp(-c M^gamma)",
-                                gr.size
-                            ),
-                            xlabel: "M".into(),
-                            ylabel: "p(M)".into(),
-                            logx: true,
-                            logy: true,
-                            series: vec![
-                                series("data", pts(&d), Kind::Points),
-                                series(
-                                    format!(
-                                        "gamma = {:.3} ± {:.3}, c = {:.2} ± {:.2}",
-                                        f.gamma, f.gamma_err, f.c, f.c_err
-                                    ),
-                                    xs.iter().map(|&m| (m, free(m))).collect(),
-                                    Kind::Line,
-                                ),
-                                series(
-                                    format!(
-                                        "gamma = {} fixed, c = {:.2} ± {:.2}",
-                                        f.gamma_fixed, f.c_fixed, f.c_fixed_err
-                                    ),
-                                    xs.iter().map(|&m| (m, fixed(m))).collect(),
-                                    Kind::Dashed,
-                                ),
-                            ],
-                        }],
-                        1,
-                        1,
-                    )?;
-                    rep.put(
-                        "stretched_exponential",
-                        json!({"size": gr.size, "p_mu": p, "fit": f}),
-                    );
-                    rep.done(
-                        "fig10_stretched",
-                        &["fig10_stretched.csv"],
-                        "fig10_stretched.png",
-                    );
-                }
+    let g = at_pmu(gs, p);
+    let gr = g[0];
+    let s = gr.column(2).concat();
+    let d = log_density(&s, b);
+    match fit_stretched_exp(&d, 1.0, f64::INFINITY, o.gamma) {
+        None => {
+            rep.skip(
+                "fig10_stretched",
+                format!("fewer than 5 droplet bins at L = {}", gr.size),
+            );
+            rep.put(
+                "stretched_exponential",
+                json!({"skipped": "fewer than 5 droplet bins", "size": gr.size}),
+            );
+        }
+        Some(f) => {
+            let mut csv = String::from("L,p_mu,M,density,count,fit_gamma_free,fit_gamma_fixed\n");
+            let free = |m: f64| (f.ln_amplitude - f.c * m.powf(f.gamma)).exp();
+            let fixed = |m: f64| (f.ln_amplitude_fixed - f.c_fixed * m.powf(f.gamma_fixed)).exp();
+            for i in 0..d.x.len() {
+                let _ = writeln!(
+                    csv,
+                    "{},{},{},{},{},{},{}",
+                    gr.size,
+                    p,
+                    d.x[i],
+                    d.density[i],
+                    d.count[i],
+                    free(d.x[i]),
+                    fixed(d.x[i])
+                );
             }
+            rep.csv("fig10_stretched.csv", &csv)?;
+            let xs: Vec<f64> = d.x.clone();
+            plot(
+                &rep.png("fig10_stretched.png"),
+                &[Panel {
+                    title: format!(
+                        "Fig. 10: droplets L = {}, p_mu = {p}: exp(-c M^gamma)",
+                        gr.size
+                    ),
+                    xlabel: "M".into(),
+                    ylabel: "p(M)".into(),
+                    logx: true,
+                    logy: true,
+                    series: vec![
+                        series("data", pts(&d), Kind::Points),
+                        series(
+                            format!(
+                                "gamma = {:.3} ± {:.3}, c = {:.2} ± {:.2}",
+                                f.gamma, f.gamma_err, f.c, f.c_err
+                            ),
+                            xs.iter().map(|&m| (m, free(m))).collect(),
+                            Kind::Line,
+                        ),
+                        series(
+                            format!(
+                                "gamma = {} fixed, c = {:.2} ± {:.2}",
+                                f.gamma_fixed, f.c_fixed, f.c_fixed_err
+                            ),
+                            xs.iter().map(|&m| (m, fixed(m))).collect(),
+                            Kind::Dashed,
+                        ),
+                    ],
+                }],
+                1,
+                1,
+            )?;
+            rep.put(
+                "stretched_exponential",
+                json!({"size": gr.size, "p_mu": p, "fit": f}),
+            );
+            rep.done(
+                "fig10_stretched",
+                &["fig10_stretched.csv"],
+                "fig10_stretched.png",
+            );
         }
     }
 
@@ -567,56 +565,53 @@ pub(crate) fn fig12_dissipated(
     gs: &[Group],
     o: &AnalysisOptions,
 ) -> Result<(), GmlgError> {
-    let pc = pick_pmu(gs, o.pmu, 2).or_else(|| pick_pmu(gs, o.pmu, 1));
+    let Some(p) = scaling_pmu(gs, o.pmu) else {
+        rep.skip("fig12_dissipated", NO_PILES.into());
+        return Ok(());
+    };
     let b = o.binning();
-    // Fig. 12: dissipated energy.
-    match pc {
-        None => rep.skip("fig12_dissipated", "no pile runs among the inputs".into()),
-        Some(p) => {
-            let g = at_pmu(gs, p);
-            let mut csv = String::from("L,p_mu,E,lo,hi,density,count\n");
-            let mut ss = vec![];
-            let mut fits = vec![];
-            for gr in &g {
-                let s = gr.column(3).concat();
-                let d = log_density(&s, b);
-                density_rows(&mut csv, &format!("{},{}", gr.size, gr.p_mu), &d);
-                ss.push(series(
-                    format!("L = {}", gr.size),
-                    pts(&d),
-                    Kind::LinePoints,
-                ));
-                let pos: Vec<f64> = s.iter().copied().filter(|&x| x > 0.0).collect();
-                let mut v = power_law_json(&pos, o.e_range, b);
-                v["size"] = gr.size.into();
-                v["zeros_and_negative_skipped"] = (s.len() - pos.len()).into();
-                fits.push(v);
-            }
-            rep.csv("fig12_dissipated.csv", &csv)?;
-            plot(
-                &rep.png("fig12_dissipated.png"),
-                &[Panel {
-                    title: format!("Fig. 12: dissipated energy per avalanche, p_mu = {p}"),
-                    xlabel: "E (potential energy units)".into(),
-                    ylabel: "p(E)".into(),
-                    logx: true,
-                    logy: true,
-                    series: ss,
-                }],
-                1,
-                1,
-            )?;
-            rep.put(
-                "dissipated",
-                json!({"p_mu": p, "power_law": fits, "note": "positive values only"}),
-            );
-            rep.done(
-                "fig12_dissipated",
-                &["fig12_dissipated.csv"],
-                "fig12_dissipated.png",
-            );
-        }
+    let g = at_pmu(gs, p);
+    let mut csv = String::from("L,p_mu,E,lo,hi,density,count\n");
+    let mut ss = vec![];
+    let mut fits = vec![];
+    for gr in &g {
+        let s = gr.column(3).concat();
+        let d = log_density(&s, b);
+        density_rows(&mut csv, &format!("{},{}", gr.size, gr.p_mu), &d);
+        ss.push(series(
+            format!("L = {}", gr.size),
+            pts(&d),
+            Kind::LinePoints,
+        ));
+        let pos: Vec<f64> = s.iter().copied().filter(|&x| x > 0.0).collect();
+        let mut v = power_law_json(&pos, o.e_range, b);
+        v["size"] = gr.size.into();
+        v["zeros_and_negative_skipped"] = (s.len() - pos.len()).into();
+        fits.push(v);
     }
+    rep.csv("fig12_dissipated.csv", &csv)?;
+    plot(
+        &rep.png("fig12_dissipated.png"),
+        &[Panel {
+            title: format!("Fig. 12: dissipated energy per avalanche, p_mu = {p}"),
+            xlabel: "E (potential energy units)".into(),
+            ylabel: "p(E)".into(),
+            logx: true,
+            logy: true,
+            series: ss,
+        }],
+        1,
+        1,
+    )?;
+    rep.put(
+        "dissipated",
+        json!({"p_mu": p, "power_law": fits, "note": "positive values only"}),
+    );
+    rep.done(
+        "fig12_dissipated",
+        &["fig12_dissipated.csv"],
+        "fig12_dissipated.png",
+    );
 
     Ok(())
 }

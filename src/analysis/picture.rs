@@ -6,7 +6,7 @@
 
 use super::inputs::Group;
 use super::plot::{Kind, Panel, Series, plot, series};
-use super::report::{AnalysisOptions, Report, at_pmu, pick_pmu, pts};
+use super::report::{AnalysisOptions, NO_PILES, Report, at_pmu, pts, scaling_pmu};
 use super::stats::{log_density, mean, quantile};
 use crate::error::GmlgError;
 use serde::Serialize;
@@ -205,7 +205,7 @@ pub(crate) fn fig_picture(
 ) -> Result<(), GmlgError> {
     let fig = "avalanche_picture";
     if gs.is_empty() {
-        rep.skip(fig, "no pile runs among the inputs".into());
+        rep.skip(fig, NO_PILES.into());
         return Ok(());
     }
     let pics: Vec<Picture> = gs.iter().map(picture).collect();
@@ -270,7 +270,7 @@ pub(crate) fn fig_picture(
         series: by_pmu,
     }];
     // Panels 2 and 3 at one p_mu.
-    if let Some(pm) = pick_pmu(gs, o.pmu, 2).or_else(|| pick_pmu(gs, o.pmu, 1)) {
+    if let Some(pm) = scaling_pmu(gs, o.pmu) {
         let b = o.binning();
         let mut life = vec![];
         let mut share = vec![];

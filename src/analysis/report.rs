@@ -155,6 +155,15 @@ pub(crate) fn pick_pmu(gs: &[Group], target: f64, min_sizes: usize) -> Option<f6
         .min_by(|a, b| (a - target).abs().total_cmp(&(b - target).abs()))
 }
 
+/// The p_mu of the scaling figures: the one nearest `target` with runs at two sizes or more,
+/// else at one.
+pub(crate) fn scaling_pmu(gs: &[Group], target: f64) -> Option<f64> {
+    pick_pmu(gs, target, 2).or_else(|| pick_pmu(gs, target, 1))
+}
+
+/// Why a figure over pile runs was skipped when there are none.
+pub(crate) const NO_PILES: &str = "no pile runs among the inputs";
+
 /// The groups at friction `p`.
 pub(crate) fn at_pmu<'a, 'b>(gs: &'b [Group<'a>], p: f64) -> Vec<&'b Group<'a>> {
     gs.iter().filter(|g| (g.p_mu - p).abs() < 1e-12).collect()

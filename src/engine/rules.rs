@@ -21,7 +21,7 @@ pub struct Params {
 
 /// The default gravity parameter p_g of every command (the paper does not give it; chosen in
 /// `docs/CALIBRATION.md`).
-pub const DEFAULT_P_G: f64 = 0.2;
+pub const DEFAULT_P_G: f64 = 0.15;
 
 impl Default for Params {
     fn default() -> Self {

@@ -7,7 +7,7 @@ pub mod grains;
 pub mod run;
 pub mod silo;
 
-use crate::error::{ErrorKind, GmlgError, OutputProblem};
+use crate::error::{GmlgError, OutputProblem};
 use std::path::Path;
 
 /// A row of a CSV file split into its fields; its errors name the file and the line.
@@ -95,13 +95,7 @@ pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), GmlgError> {
 /// `overwrite`, or one that cannot be written; then remove the run's own files (`outputs`)
 /// from a directory being overwritten.
 pub fn prepare_out_dir(out: &Path, overwrite: bool, outputs: &[&str]) -> Result<(), GmlgError> {
-    let fail = |problem| -> GmlgError {
-        ErrorKind::OutputDir {
-            path: out.to_path_buf(),
-            problem,
-        }
-        .into()
-    };
+    let fail = |problem| GmlgError::output_dir(out, problem);
     if out.exists() {
         if !out.is_dir() {
             return Err(fail(OutputProblem::NotADirectory));

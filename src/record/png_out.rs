@@ -3,7 +3,7 @@
 
 use super::render::{RenderOptions, render_state, write_png};
 use super::{Frame, Sink};
-use crate::error::{ErrorKind, GmlgError, OutputProblem};
+use crate::error::{GmlgError, OutputProblem};
 use std::path::{Path, PathBuf};
 
 pub struct PngSink {
@@ -21,13 +21,7 @@ pub fn frame_name(update: u64) -> String {
 impl PngSink {
     /// Frames into `dir` (created if missing; refused if it is a file).
     pub fn create(dir: &Path, every: u64, opts: RenderOptions) -> Result<PngSink, GmlgError> {
-        let fail = |problem| -> GmlgError {
-            ErrorKind::OutputDir {
-                path: dir.to_path_buf(),
-                problem,
-            }
-            .into()
-        };
+        let fail = |problem| GmlgError::output_dir(dir, problem);
         if dir.exists() && !dir.is_dir() {
             return Err(fail(OutputProblem::NotADirectory));
         }

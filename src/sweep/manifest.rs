@@ -5,7 +5,7 @@
 use super::{hash64, hex};
 use crate::engine::rng::splitmix;
 use crate::engine::{DEFAULT_P_G, Params, Rules};
-use crate::error::{ErrorKind, GmlgError, Setting};
+use crate::error::{GmlgError, Setting};
 use crate::experiments::pile::PileConfig;
 use crate::experiments::silo::SiloConfig;
 use crate::io::run::Warmup;
@@ -479,13 +479,7 @@ pub fn plan_tasks(spec: &PlanSpec) -> Result<(Header, Vec<Task>), GmlgError> {
 pub fn plan(spec: &PlanSpec, out: &Path) -> Result<super::Sweep, GmlgError> {
     use crate::error::OutputProblem;
     let (header, tasks) = plan_tasks(spec)?;
-    let fail = |problem| -> GmlgError {
-        ErrorKind::OutputDir {
-            path: out.to_path_buf(),
-            problem,
-        }
-        .into()
-    };
+    let fail = |problem| GmlgError::output_dir(out, problem);
     if out.exists() {
         return Err(fail(OutputProblem::Exists));
     }

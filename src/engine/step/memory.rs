@@ -32,6 +32,26 @@ pub(super) struct MemCtx<'a> {
     pub(super) draw: &'a mut [u64],
 }
 
+impl<'a> MemCtx<'a> {
+    /// The memory context of update `update` over `mem`'s buffers.
+    pub(super) fn new(
+        rules: &'a Rules,
+        seed: u64,
+        update: u64,
+        mem: &'a mut SupportMemory,
+    ) -> Self {
+        MemCtx {
+            rules,
+            mode: rules.support_engine_mode(),
+            seed,
+            update,
+            last: &mut mem.last,
+            revisit: &mut mem.revisit,
+            draw: &mut mem.draw,
+        }
+    }
+}
+
 /// The random number of node `k`'s support draw in update `update`: a hash of (seed,
 /// update, node), so the order in which nodes are visited does not matter.
 #[inline(always)]
@@ -102,15 +122,7 @@ pub(super) fn support_sweep_mem(
     update: u64,
 ) -> u64 {
     mem.revisit.clear();
-    let mut m = MemCtx {
-        rules,
-        mode: rules.support_engine_mode(),
-        seed,
-        update,
-        last: &mut mem.last,
-        revisit: &mut mem.revisit,
-        draw: &mut mem.draw,
-    };
+    let mut m = MemCtx::new(rules, seed, update, mem);
     let mut loose = 0;
     for j in 0..g.h {
         for parity in 0..2 {

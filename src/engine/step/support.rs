@@ -318,15 +318,7 @@ fn support_incremental(
             enqueue(sc, k);
         }
     }
-    let mut mem = memory.map(|(seed, update)| MemCtx {
-        rules,
-        mode: rules.support_engine_mode(),
-        seed,
-        update,
-        last: &mut mem_state.last,
-        revisit: &mut mem_state.revisit,
-        draw: &mut mem_state.draw,
-    });
+    let mut mem = memory.map(|(seed, update)| MemCtx::new(rules, seed, update, mem_state));
     let mut dummy = stream(0, 0, 0, 0);
     let mut l = lo;
     while l < levels {
