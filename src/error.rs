@@ -190,6 +190,11 @@ pub enum OutputProblem {
     Create(std::io::Error),
     #[error("not writable: {0}")]
     NotWritable(std::io::Error),
+    /// Another run is writing into it.
+    #[error(
+        "in use by a running gmlg (pid {pid}): two runs would mix their files; wait for it, or remove its .gmlg.lock if no process {pid} runs"
+    )]
+    InUse { pid: u32 },
 }
 
 /// Why a recording cannot be read or replayed.

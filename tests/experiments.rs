@@ -473,7 +473,8 @@ fn resume_during_the_auto_warmup_gives_the_same_grains_csv() {
         let stop = AtomicBool::new(false);
         let ck = resume.then(|| gmlg::experiments::checkpoint::read_checkpoint(dir).unwrap());
         if !resume {
-            gmlg::io::prepare_out_dir(dir, true, &gmlg::experiments::driver::OUTPUTS).unwrap();
+            let _ =
+                gmlg::io::prepare_out_dir(dir, true, &gmlg::experiments::driver::OUTPUTS).unwrap();
         }
         let progress = |done: u64, _t: u64, warming: bool| {
             if stop_warm_at.is_some_and(|k| warming && done >= k) {

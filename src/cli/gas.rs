@@ -4,7 +4,7 @@
 use super::args::{ParamArgs, RulesArg, at_least_one, probability, threads};
 use super::fail::{DEFAULT, Flags, flagged};
 use super::pool;
-use super::record::{RecordArgs, finish, stop_on_ctrl_c};
+use super::record::{RecordArgs, finish, interrupted, stop_on_signal};
 use anyhow::Result;
 use clap::Args;
 use gmlg::engine::Profile;
@@ -58,12 +58,15 @@ pub struct GasArgs {
     params: ParamArgs,
     #[command(flatten)]
     rules: RulesArg,
+    /// Overwrite an existing --record file.
+    #[arg(long)]
+    force: bool,
     #[command(flatten)]
     rec: RecordArgs,
 }
 
 pub fn run(a: GasArgs) -> Result<ExitCode> {
-    a.rec.check("gas")?;
+    a.rec.check("gas", a.force)?;
     let rules = a.rules.load(a.params.params())?;
     let mut w = if a.periodic {
         World::new(a.width, a.height, true)
@@ -88,7 +91,7 @@ pub fn run(a: GasArgs) -> Result<ExitCode> {
         serde_json::json!({"width": a.width, "height": a.height, "periodic": a.periodic,
             "density": a.density, "rest_density": a.rest_density, "steps": a.steps}),
     )?;
-    let stop = stop_on_ctrl_c(rec.is_some());
+    let stop = stop_on_signal(rec.is_some());
     let p = pool(Some(threads));
     let t = Instant::now();
     p.install(|| {
@@ -111,6 +114,9 @@ pub fn run(a: GasArgs) -> Result<ExitCode> {
     });
     let secs = t.elapsed().as_secs_f64();
     finish(rec, a.json)?;
+    if let Some(code) = interrupted() {
+        return Ok(code);
+    }
     let after = w.totals();
     let hash = w.state_hash();
     let msups = (a.width * a.height) as f64 * a.steps as f64 / secs.max(1e-12) / 1e6;

@@ -13,6 +13,7 @@ pub mod record;
 pub mod replay;
 pub mod reproduce;
 pub mod rules;
+pub mod signals;
 pub mod silo;
 pub mod sweep;
 

@@ -11,12 +11,11 @@ use gmlg::experiments::checkpoint::{Checkpoint, read_checkpoint};
 use gmlg::experiments::driver::{OPTIONS, OUTPUTS, RunOptions, run_pile, run_pile_observed};
 use gmlg::experiments::pile::{Pile, PileConfig};
 use gmlg::experiments::warmup::AUTO_CRITERION;
+use gmlg::io::lock::DirLock;
 use gmlg::io::run::{PileRequest, RunSummary, Warmup};
 use gmlg::{Params, Rules};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 /// The flags of `gmlg pile`.
@@ -30,8 +29,8 @@ const PILE: Flags = Flags {
     after_help = "Outputs in --out DIR: grains.csv (one row per grain after warm-up: grain, mass, lifetime, \
 outflow, dissipated, potential, peak_movers, capped, lifetime_contact = lifetime minus the grain's free fall before \
 it first disturbed the pile, lifetime_motion = updates until the last mover came to rest), run.json (parameters, seed, rules hash, version, totals, \
-throughput), pile.png (the final pile). A checkpoint.json is written atomically every --checkpoint-every seconds and \
-on Ctrl-C; `gmlg pile --resume DIR` continues and gives exactly the grains.csv of an uninterrupted run."
+throughput), pile.png (the final pile). A checkpoint.json is written atomically when the run starts, when its warm-up ends, every \
+--checkpoint-every seconds and on SIGINT (Ctrl-C), SIGTERM (Slurm's time limit) or SIGHUP, which exit with 130, 143 or 129; `gmlg pile --resume DIR` continues and gives exactly the grains.csv of an uninterrupted run."
 )]
 pub struct PileArgs {
     /// L: support columns (the box also has a wall column and a sink column).
@@ -61,8 +60,9 @@ pub struct PileArgs {
     /// Continue the interrupted run in DIR (all other settings come from its checkpoint).
     #[arg(long, value_name = "DIR")]
     resume: Option<PathBuf>,
-    /// Seconds between checkpoints.
-    #[arg(long, default_value_t = 180)]
+    /// Seconds between checkpoints (one is also written when the run starts and when its
+    /// warm-up ends, so a killed run loses at most this much work).
+    #[arg(long, default_value_t = 60)]
     checkpoint_every: u64,
     /// Update the whole lattice every time instead of only the active region (identical
     /// results, much slower; for benchmarks and checks).
@@ -80,9 +80,18 @@ pub struct PileArgs {
 }
 
 /// The options, rules and checkpoint of the run to continue in `dir`.
-fn resumed(a: &PileArgs, dir: &std::path::Path) -> Result<(RunOptions, Rules, Checkpoint)> {
+fn resumed(
+    a: &PileArgs,
+    dir: &std::path::Path,
+) -> Result<(RunOptions, Rules, Checkpoint, DirLock)> {
     let c = read_checkpoint(dir).map_err(flagged(&PILE))?;
+    let lock = DirLock::acquire(dir).map_err(flagged(&PILE))?;
     let prev = PileRequest::read(&dir.join(OPTIONS)).map_err(flagged(&PILE))?;
+    if let (Some(r), None) = (&prev.record, &a.rec.record) {
+        eprintln!(
+            "note: the interrupted run recorded to {r}; this continuation records nothing (give --record NEW_FILE to record it into a new file)"
+        );
+    }
     let rules_arg = RulesArg {
         rules: prev.rules.as_ref().map(PathBuf::from),
     };
@@ -96,22 +105,24 @@ fn resumed(a: &PileArgs, dir: &std::path::Path) -> Result<(RunOptions, Rules, Ch
         rules_dir: rules_arg.rules,
         threads: a.threads,
     };
-    Ok((opts, rules, c))
+    Ok((opts, rules, c, lock))
 }
 
-/// The options and rules of a fresh run into `a.out` (checked, the directory prepared).
-fn fresh(a: &PileArgs) -> Result<(RunOptions, Rules)> {
+/// The options and rules of a fresh run into `a.out` (checked, the directory prepared and
+/// locked).
+fn fresh(a: &PileArgs) -> Result<(RunOptions, Rules, DirLock)> {
     let mut cfg = PileConfig::new(a.size, a.seed);
     cfg.max_updates_per_grain = a.max_updates_per_grain;
     cfg.full_updates = a.full_updates;
     cfg.validate().map_err(flagged(&PILE))?;
     let params: Params = a.params.params();
     let rules = a.rules.load(params)?;
-    gmlg::io::prepare_out_dir(&a.out, a.force, &OUTPUTS).map_err(flagged(&PILE))?;
+    let lock = gmlg::io::prepare_out_dir(&a.out, a.force, &OUTPUTS).map_err(flagged(&PILE))?;
     PileRequest {
         grains: a.grains,
         warmup: a.warmup,
         rules: a.rules.dir().map(|p| p.display().to_string()),
+        record: a.rec.record.as_ref().map(|p| p.display().to_string()),
     }
     .write(&a.out.join(OPTIONS))?;
     let opts = RunOptions {
@@ -123,25 +134,22 @@ fn fresh(a: &PileArgs) -> Result<(RunOptions, Rules)> {
         rules_dir: a.rules.rules.clone(),
         threads: a.threads,
     };
-    Ok((opts, rules))
+    Ok((opts, rules, lock))
 }
 
 pub fn run(a: PileArgs) -> Result<ExitCode> {
     // Recording options are checked before the output directory is touched.
-    a.rec.check("pile")?;
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let s = stop.clone();
-        let _ = ctrlc::set_handler(move || s.store(true, Ordering::Relaxed));
-    }
-    let (opts, rules, resume) = match &a.resume {
+    a.rec.check("pile", a.force)?;
+    let stop = super::signals::catch();
+    // The lock is held until the run returns (signals included: they end it by returning).
+    let (opts, rules, resume, _lock) = match &a.resume {
         Some(dir) => {
-            let (o, r, c) = resumed(&a, dir)?;
-            (o, r, Some(c))
+            let (o, r, c, l) = resumed(&a, dir)?;
+            (o, r, Some(c), l)
         }
         None => {
-            let (o, r) = fresh(&a)?;
-            (o, r, None)
+            let (o, r, l) = fresh(&a)?;
+            (o, r, None, l)
         }
     };
     let warm_total = if let Warmup::Grains(n) = opts.warmup {
@@ -178,8 +186,8 @@ pub fn run(a: PileArgs) -> Result<ExitCode> {
     )?;
     let p = pool(Some(opts.threads));
     let summary = p.install(|| match &mut rec {
-        Some(r) => run_pile_observed(&opts, &rules, resume, &stop, &progress, r),
-        None => run_pile(&opts, &rules, resume, &stop, &progress),
+        Some(r) => run_pile_observed(&opts, &rules, resume, stop, &progress, r),
+        None => run_pile(&opts, &rules, resume, stop, &progress),
     });
     finish(rec, a.quiet)?;
     if let Some(b) = meas.lock().expect("bar").as_ref() {
@@ -187,11 +195,13 @@ pub fn run(a: PileArgs) -> Result<ExitCode> {
     }
     let summary = summary.map_err(flagged(&PILE))?;
     if summary.interrupted {
+        let sig = super::signals::caught().unwrap_or(libc::SIGINT);
         eprintln!(
-            "interrupted: checkpoint written; continue with `gmlg pile --resume {}`",
+            "interrupted by {}: checkpoint written; continue with `gmlg pile --resume {}`",
+            super::signals::name(sig),
             opts.out.display()
         );
-        return Ok(ExitCode::from(130));
+        return Ok(super::signals::exit_code(sig));
     }
     report(&summary, &opts, a.quiet);
     Ok(ExitCode::SUCCESS)

@@ -8,6 +8,7 @@ use gmlg::record::render::RenderOptions;
 use gmlg::record::{Meta, Recorder, Selection, Sink};
 use gmlg::{Rules, World};
 use std::path::{Path, PathBuf};
+use std::process::ExitCode;
 
 #[derive(Args, Clone, Debug, Default)]
 #[command(next_help_heading = "Recording")]
@@ -52,9 +53,27 @@ impl RecordArgs {
     }
 
     /// Check the options for an experiment (`gas`, `pile`, `silo`) before anything is
-    /// written.
-    pub fn check(&self, experiment: &str) -> Result<()> {
-        self.selection(experiment).map(|_| ())
+    /// written: the selection, and a recording file that can be created and is not already
+    /// there (unless `overwrite`).
+    pub fn check(&self, experiment: &str, overwrite: bool) -> Result<()> {
+        self.selection(experiment)?;
+        if let Some(p) = &self.record {
+            if p.exists() && !overwrite {
+                return Err(usage(format!(
+                    "--record {}: the file exists; use --force to overwrite it, or record into a new file (a resumed run records into a new file too)",
+                    p.display()
+                )));
+            }
+            let parent = p.parent().filter(|d| !d.as_os_str().is_empty());
+            if let Some(d) = parent.filter(|d| !d.is_dir()) {
+                return Err(usage(format!(
+                    "--record {}: the directory {} does not exist",
+                    p.display(),
+                    d.display()
+                )));
+            }
+        }
+        Ok(())
     }
 
     /// What to record, for an experiment (`gas`, `pile`, `silo`).
@@ -192,15 +211,21 @@ fn open_sink(p: &Path, meta: &Meta, every: u64, scale: u32) -> Result<Box<dyn Si
     }
 }
 
-/// A flag that Ctrl-C sets when `enabled` (a recorded run then ends cleanly, its file closed
-/// and readable); otherwise Ctrl-C keeps its default meaning.
-pub fn stop_on_ctrl_c(enabled: bool) -> std::sync::Arc<std::sync::atomic::AtomicBool> {
-    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    if enabled {
-        let s = stop.clone();
-        let _ = ctrlc::set_handler(move || s.store(true, std::sync::atomic::Ordering::Relaxed));
-    }
-    stop
+/// The flag that SIGINT, SIGTERM or SIGHUP sets in a recorded run (which then ends cleanly,
+/// its file closed and readable); without a recording the signals keep their default meaning.
+pub fn stop_on_signal(recording: bool) -> &'static std::sync::atomic::AtomicBool {
+    super::signals::catch_if(recording)
+}
+
+/// After a recorded run: the exit code and message if a signal stopped it (the recording is
+/// closed; the run's other outputs are not written, since they would describe a partial run).
+pub fn interrupted() -> Option<ExitCode> {
+    let sig = super::signals::caught()?;
+    eprintln!(
+        "interrupted by {}: the recording is closed and readable; no other outputs written",
+        super::signals::name(sig)
+    );
+    Some(super::signals::exit_code(sig))
 }
 
 /// Close a recorder and tell the user what was written.

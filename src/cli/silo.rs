@@ -2,7 +2,7 @@
 
 use super::args::{ParamArgs, RulesArg, at_least_one, threads};
 use super::fail::{DEFAULT, flagged};
-use super::record::{RecordArgs, finish, stop_on_ctrl_c};
+use super::record::{RecordArgs, finish, interrupted, stop_on_signal};
 use super::{bar, pool};
 use anyhow::Result;
 use clap::Args;
@@ -58,14 +58,14 @@ pub struct SiloArgs {
 }
 
 pub fn run(a: SiloArgs) -> Result<ExitCode> {
-    a.rec.check("silo")?;
+    a.rec.check("silo", a.force)?;
     let mut cfg = SiloConfig::new(a.width, a.grains, a.seed);
     cfg.interval = a.interval;
     cfg.sample_every = a.sample_every;
     cfg.extra_rows = a.extra_rows;
     cfg.validate().map_err(flagged(&DEFAULT))?;
     let rules = a.rules.load(a.params.params())?;
-    gmlg::io::prepare_out_dir(&a.out, a.force, &OUTPUTS).map_err(flagged(&DEFAULT))?;
+    let _lock = gmlg::io::prepare_out_dir(&a.out, a.force, &OUTPUTS).map_err(flagged(&DEFAULT))?;
     let b = bar(a.grains, a.quiet, "grains");
     b.set_prefix(format!("silo W={}", a.width));
     let t = Instant::now();
@@ -78,13 +78,16 @@ pub fn run(a: SiloArgs) -> Result<ExitCode> {
         !cfg.full_updates,
         serde_json::to_value(&cfg)?,
     )?;
-    let stop = stop_on_ctrl_c(rec.is_some());
+    let stop = stop_on_signal(rec.is_some());
     let (w, samples) = pool(Some(a.threads)).install(|| match &mut rec {
-        Some(r) => run_silo_observed(&cfg, &rules, &|g| b.set_position(g), &stop, r),
+        Some(r) => run_silo_observed(&cfg, &rules, &|g| b.set_position(g), stop, r),
         None => run_silo(&cfg, &rules, &|g| b.set_position(g)),
     })?;
     b.finish_and_clear();
     finish(rec, a.quiet)?;
+    if let Some(code) = interrupted() {
+        return Ok(code);
+    }
     let secs = t.elapsed().as_secs_f64();
     match write_outputs(&a.out, &cfg, &rules, &w, &samples, secs)? {
         Some(g) => println!(

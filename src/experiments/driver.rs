@@ -154,15 +154,26 @@ pub fn run_pile_observed(
         let text = serde_json::to_string(&c).expect("checkpoint serializes");
         crate::io::write_atomic(&ckpt_path, text.as_bytes())
     };
+    // A checkpoint from the start (a run killed before its first timed checkpoint can still be
+    // resumed) and one when the warm-up ends (the longest stretch without output).
+    if resume.is_none() {
+        save(&pile, &st, &mut csv)?;
+    }
     let mut last_ckpt = Instant::now();
     let mut interrupted = false;
     let mut session = (0u64, pile.world.update);
+    let mut warm_seen = st.warming;
     loop {
         if st.warming
             && let Warmup::Grains(n) = opts.warmup
             && st.warmup_grains >= n
         {
             st.warming = false;
+        }
+        if warm_seen && !st.warming {
+            save(&pile, &st, &mut csv)?;
+            last_ckpt = Instant::now();
+            warm_seen = false;
         }
         if !st.warming && st.measured >= opts.grains {
             break;
@@ -321,6 +332,17 @@ impl GrainsOut {
             .truncate(false)
             .open(path)
             .map_err(io("opening"))?;
+        // A resumed run keeps the first `covered` bytes: a shorter file (deleted, truncated or
+        // replaced since the checkpoint) would be padded with NUL bytes, a hole in the data.
+        let len = file.metadata().map_err(io("reading"))?.len();
+        if len < covered {
+            return Err(GmlgError::input(
+                path,
+                format!(
+                    "holds {len} bytes but the checkpoint covers the first {covered}: the file was truncated or replaced after the checkpoint, so the run cannot be continued exactly; start it again"
+                ),
+            ));
+        }
         file.set_len(covered).map_err(io("truncating"))?;
         let mut csv = std::io::BufWriter::new(file);
         csv.seek(std::io::SeekFrom::End(0))

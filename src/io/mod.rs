@@ -4,6 +4,7 @@
 //! directories). The merged layout of a sweep is `sweep::merged`'s.
 
 pub mod grains;
+pub mod lock;
 pub mod run;
 pub mod silo;
 
@@ -91,14 +92,22 @@ pub fn write_file(path: &Path, bytes: &[u8]) -> Result<(), GmlgError> {
     std::fs::write(path, bytes).map_err(|e| GmlgError::io(format!("writing {}", path.display()), e))
 }
 
-/// Check an output directory before any work: refuse a file, an existing directory unless
+/// Check an output directory before any work and lock it for this run: refuse a file, a
+/// directory another run holds (whatever `overwrite` says), an existing directory unless
 /// `overwrite`, or one that cannot be written; then remove the run's own files (`outputs`)
-/// from a directory being overwritten.
-pub fn prepare_out_dir(out: &Path, overwrite: bool, outputs: &[&str]) -> Result<(), GmlgError> {
+/// from a directory being overwritten. The directory stays locked while the guard lives.
+pub fn prepare_out_dir(
+    out: &Path,
+    overwrite: bool,
+    outputs: &[&str],
+) -> Result<lock::DirLock, GmlgError> {
     let fail = |problem| GmlgError::output_dir(out, problem);
     if out.exists() {
         if !out.is_dir() {
             return Err(fail(OutputProblem::NotADirectory));
+        }
+        if let Some(pid) = lock::holder(out) {
+            return Err(fail(OutputProblem::InUse { pid }));
         }
         if !overwrite {
             return Err(fail(OutputProblem::Exists));
@@ -108,8 +117,9 @@ pub fn prepare_out_dir(out: &Path, overwrite: bool, outputs: &[&str]) -> Result<
     let probe = out.join(".gmlg-write-test");
     std::fs::write(&probe, b"").map_err(|e| fail(OutputProblem::NotWritable(e)))?;
     let _ = std::fs::remove_file(probe);
+    let guard = lock::DirLock::acquire(out)?;
     for f in outputs {
         let _ = std::fs::remove_file(out.join(f));
     }
-    Ok(())
+    Ok(guard)
 }

@@ -133,6 +133,9 @@ pub struct PileRequest {
     pub warmup: Warmup,
     /// The rule-set directory (`None`: the built-in rules).
     pub rules: Option<String>,
+    /// The recording the run started (absent in files of runs that recorded nothing).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub record: Option<String>,
 }
 
 impl PileRequest {

@@ -176,17 +176,12 @@ pub fn peak_rss_kb() -> Option<u64> {
         .ok()
 }
 
-/// Build the C yardstick in `dir` and run `variant` on an n×n lattice: MSUPS median/min/max.
-pub fn baseline(
-    dir: &Path,
-    variant: &str,
-    n: usize,
-    threads: usize,
-    reps: usize,
-) -> Result<Stat, GmlgError> {
+/// Build the C yardstick in `dir` (once per process): the executable's path. A directory
+/// without `fhp.c`, or a gcc that cannot build it here, is an error before any run.
+pub fn build_baseline(dir: &Path) -> Result<std::path::PathBuf, GmlgError> {
     let fail = |msg: String| -> GmlgError {
         ErrorKind::Tool {
-            tool: format!("C baseline {variant}"),
+            tool: "C baseline".into(),
             msg,
         }
         .into()
@@ -213,6 +208,25 @@ pub fn baseline(
             )));
         }
     }
+    Ok(exe)
+}
+
+/// Run the C yardstick in `dir` as `variant` on an n×n lattice: MSUPS median/min/max.
+pub fn baseline(
+    dir: &Path,
+    variant: &str,
+    n: usize,
+    threads: usize,
+    reps: usize,
+) -> Result<Stat, GmlgError> {
+    let fail = |msg: String| -> GmlgError {
+        ErrorKind::Tool {
+            tool: format!("C baseline {variant}"),
+            msg,
+        }
+        .into()
+    };
+    let exe = build_baseline(dir)?;
     let out = Command::new(&exe)
         .args([
             variant,
@@ -264,6 +278,10 @@ pub fn run_standard(
     o: &BenchOptions,
     on_row: &dyn Fn(&BenchRow),
 ) -> Result<BenchReport, GmlgError> {
+    // The yardstick is built first: a missing or unbuildable one fails before the long runs.
+    if let Some(dir) = &o.baseline {
+        build_baseline(dir)?;
+    }
     let mut rows: Vec<BenchRow> = Vec::new();
     let push = |rows: &mut Vec<BenchRow>, w: String, unit: &str, t: usize, v: Stat| {
         let r = BenchRow {

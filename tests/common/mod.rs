@@ -33,7 +33,7 @@ pub fn run_pile_stopping(
     let stop = AtomicBool::new(false);
     let ck = resume.then(|| gmlg::experiments::checkpoint::read_checkpoint(dir).unwrap());
     if !resume {
-        gmlg::io::prepare_out_dir(dir, true, &gmlg::experiments::driver::OUTPUTS).unwrap();
+        let _ = gmlg::io::prepare_out_dir(dir, true, &gmlg::experiments::driver::OUTPUTS).unwrap();
     }
     let progress = |done: u64, _t: u64, warming: bool| {
         if let Some(k) = stop_after
