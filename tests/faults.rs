@@ -318,3 +318,231 @@ fn bench_with_a_baseline_directory_that_is_not_one_fails_before_any_run() {
     assert!(err.contains("no fhp.c"), "{err}");
     assert!(out.is_empty(), "no rows measured first: {out}");
 }
+
+/// A pile interrupted by SIGTERM in `out`, with rows written.
+fn interrupted_pile(out: &Path) {
+    let a = pile_into(out);
+    let a: Vec<&str> = a.iter().map(|s| s.as_str()).collect();
+    let mut child = spawn(&a);
+    wait_for(&out.join("checkpoint.json"), &mut child);
+    std::thread::sleep(Duration::from_millis(150));
+    signal(&child, libc::SIGTERM);
+    assert_eq!(child.wait().unwrap().code(), Some(143));
+}
+
+fn copy_run(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for f in ["grains.csv", "checkpoint.json", "options.json", "run.json"] {
+        std::fs::copy(from.join(f), to.join(f)).unwrap();
+    }
+}
+
+#[test]
+fn a_damaged_or_inconsistent_checkpoint_is_refused_with_what_is_wrong_and_nothing_written() {
+    use gmlg::experiments::checkpoint::{read_checkpoint, write_checkpoint};
+    let d = scratch("ckpt-integrity");
+    let good = d.join("good");
+    interrupted_pile(&good);
+    let ck = read_checkpoint(&good).expect("the run's own checkpoint reads");
+    assert!(ck.csv_bytes > 200, "rows were covered");
+    type Tamper = Box<dyn Fn(&Path)>;
+    let seal = |f: Box<dyn Fn(&mut gmlg::experiments::checkpoint::Checkpoint)>| -> Tamper {
+        Box::new(move |dir: &Path| {
+            let mut c = read_checkpoint(dir).unwrap();
+            f(&mut c);
+            write_checkpoint(&dir.join("checkpoint.json"), &c).unwrap();
+        })
+    };
+    let cases: Vec<(&str, Tamper, &str)> = vec![
+        (
+            "a flipped digit in the file",
+            Box::new(|dir: &Path| {
+                let p = dir.join("checkpoint.json");
+                let t = std::fs::read_to_string(&p).unwrap();
+                let i = t.find("\"node_hex\":\"").unwrap() + 40;
+                let flip = if &t[i..=i] == "0" { "1" } else { "0" };
+                std::fs::write(&p, format!("{}{flip}{}", &t[..i], &t[i + 1..])).unwrap();
+            }),
+            "not to its checksum",
+        ),
+        (
+            "the file cut short",
+            Box::new(|dir: &Path| {
+                let p = dir.join("checkpoint.json");
+                let t = std::fs::read(&p).unwrap();
+                std::fs::write(&p, &t[..t.len() - 5]).unwrap();
+            }),
+            "has no checksum",
+        ),
+        (
+            "a sealed but corrupted lattice",
+            seal(Box::new(|c| {
+                let i = c.node_hex.len() / 2;
+                let flip = if &c.node_hex[i..=i] == "0" { "1" } else { "0" };
+                c.node_hex.replace_range(i..=i, flip);
+            })),
+            "the state is damaged",
+        ),
+        (
+            "csv_bytes 0",
+            seal(Box::new(|c| c.csv_bytes = 0)),
+            "not to the checkpoint's",
+        ),
+        (
+            "a driver state counting more grains than the rows",
+            seal(Box::new(|c| c.driver["measured"] = 999_999.into())),
+            "counts 999999 measured grains",
+        ),
+        (
+            "a changed row in grains.csv",
+            Box::new(|dir: &Path| {
+                let p = dir.join("grains.csv");
+                let t = std::fs::read_to_string(&p).unwrap();
+                let line2 = t.find('\n').unwrap() + 1;
+                std::fs::write(&p, format!("{}9{}", &t[..line2], &t[line2 + 1..])).unwrap();
+            }),
+            "the file was changed after the checkpoint",
+        ),
+    ];
+    for (k, (what, tamper, says)) in cases.iter().enumerate() {
+        let dir = d.join(format!("case{k}"));
+        copy_run(&good, &dir);
+        tamper(&dir);
+        let before = std::fs::read(dir.join("grains.csv")).unwrap();
+        let (c, _, err) = gmlg(&["pile", "--resume", dir.to_str().unwrap(), "--quiet"]);
+        assert_eq!(c, 2, "{what}: refused as bad input: {err}");
+        assert!(err.contains(says), "{what}: {err}");
+        assert!(err.contains("start"), "{what}: says what to do: {err}");
+        assert_eq!(
+            std::fs::read(dir.join("grains.csv")).unwrap(),
+            before,
+            "{what}: grains.csv untouched"
+        );
+    }
+    // The untouched copy resumes.
+    let (c, _, err) = gmlg(&["pile", "--resume", good.to_str().unwrap(), "--quiet"]);
+    assert_eq!(c, 0, "{err}");
+}
+
+#[test]
+fn bad_values_are_refused_before_any_work_with_the_flag_that_is_wrong() {
+    let d = scratch("bad-values");
+    let run = d.join("run");
+    let r = run.to_str().unwrap();
+    let x = d.join("x.mcap");
+    let x = x.to_str().unwrap();
+    // (invocation, exit code, fragment of the one-line message)
+    let cases: &[(&[&str], i32, &str)] = &[
+        (
+            &["replay", x, "--png-every", "0"],
+            2,
+            "'--png-every <K>': must be at least 1",
+        ),
+        (
+            &["replay", x, "--png-scale", "100000"],
+            2,
+            "'--png-scale <S>': must be 2 to 64",
+        ),
+        (
+            &["gas", "--record-scale", "100000", "--record", x],
+            2,
+            "'--record-scale <S>'",
+        ),
+        (
+            &["gas", "--png-scale", "1", "--png", r],
+            2,
+            "'--png-scale <S>'",
+        ),
+        (
+            &["gas", "--record-every", "0", "--record", x],
+            2,
+            "'--record-every <K>'",
+        ),
+        (
+            &["pile", "--resume", r, "--size", "30"],
+            2,
+            "'--resume <DIR>' cannot be used with '--size",
+        ),
+        (
+            &["pile", "--resume", r, "--pmu", "0.3"],
+            2,
+            "cannot be used with '--pmu",
+        ),
+        (
+            &["pile", "--resume", r, "--out", r],
+            2,
+            "cannot be used with '--out",
+        ),
+        (
+            &["pile", "--resume", r, "--rules", r],
+            2,
+            "cannot be used with '--rules",
+        ),
+        (
+            &["gas", "--threads", "100000"],
+            2,
+            "'--threads <THREADS>': at most",
+        ),
+        (
+            &["gas", "--pk", "-0.5"],
+            2,
+            "'-0.5' for '--pk <P_K>': a probability",
+        ),
+        (
+            &["gates", "--grains", "0", "--quick"],
+            2,
+            "'--grains <GRAINS>': must be at least 1",
+        ),
+        (
+            &["gates", "--threads", "0", "--quick"],
+            2,
+            "must be at least 1",
+        ),
+        (
+            &["silo", "--extra-rows", "100000000", "--out", r],
+            2,
+            "--extra-rows 100000000",
+        ),
+    ];
+    for (args, code, says) in cases {
+        let (c, out, err) = gmlg(args);
+        assert_eq!(c, *code, "{args:?}: {err}");
+        assert!(err.contains(says), "{args:?}: {err}");
+        assert_eq!(
+            err.trim_end().lines().count(),
+            1,
+            "{args:?}: one line: {err}"
+        );
+        assert!(out.is_empty(), "{args:?}: nothing on stdout: {out}");
+        assert!(!run.exists(), "{args:?}: nothing written");
+    }
+}
+
+#[test]
+fn an_mcap_without_its_closing_magic_is_cut_short_not_accepted() {
+    let d = scratch("mcap-tail");
+    let full = d.join("full.mcap");
+    let f = full.to_str().unwrap();
+    let (c, _, err) = gmlg(&[
+        "gas", "--width", "16", "--height", "16", "--steps", "10", "--record", f,
+    ]);
+    assert_eq!(c, 0, "{err}");
+    let bytes = std::fs::read(&full).unwrap();
+    let (c, _, err) = gmlg(&["replay", f, "--quiet"]);
+    assert_eq!(c, 0, "the whole file replays: {err}");
+    for cut in [1usize, 4, 8] {
+        let p = d.join(format!("cut{cut}.mcap"));
+        std::fs::write(&p, &bytes[..bytes.len() - cut]).unwrap();
+        let p = p.to_str().unwrap();
+        let (c, _, err) = gmlg(&["replay", p, "--quiet"]);
+        assert_ne!(c, 0, "cut by {cut}: refused");
+        assert!(err.contains("without the closing MCAP magic"), "{err}");
+        assert!(err.contains("--allow-truncated"), "{err}");
+        let (c, out, err) = gmlg(&["replay", p, "--quiet", "--allow-truncated"]);
+        assert_eq!(c, 0, "{err}");
+        assert!(
+            out.contains("exact replay:"),
+            "everything before the cut: {out}"
+        );
+    }
+}

@@ -250,11 +250,10 @@ fn memory_run_checks(mode: &str) -> String {
     // Interrupted after 60 measured grains: the checkpoint carries the remembered support.
     let part = run(&rules, &base.join("c"), 1, false, Some(60), false);
     assert_eq!(part.lines().count(), 61);
-    let ck = std::fs::read_to_string(base.join("c/checkpoint.json")).unwrap();
-    let mut json: serde_json::Value = serde_json::from_str(&ck).unwrap();
-    assert!(json["support_hex"].is_string());
+    let mut ck = gmlg::experiments::checkpoint::read_checkpoint(&base.join("c")).unwrap();
+    assert!(ck.support_hex.is_some());
     assert_eq!(
-        json["support_draws_hex"].is_string(),
+        ck.support_draws_hex.is_some(),
         mode == "memory contacts",
         "{mode}"
     );
@@ -263,9 +262,10 @@ fn memory_run_checks(mode: &str) -> String {
         std::fs::copy(base.join("c").join(f), base.join("d").join(f)).unwrap();
     }
     assert_eq!(a, run(&rules, &base.join("c"), 2, false, None, true));
-    // A checkpoint without them cannot be continued exactly: refused.
-    json.as_object_mut().unwrap().remove("support_hex");
-    std::fs::write(base.join("d/checkpoint.json"), json.to_string()).unwrap();
+    // A checkpoint without them (sealed by the writer, so it is not refused as damaged)
+    // cannot be continued exactly: refused.
+    ck.support_hex = None;
+    gmlg::experiments::checkpoint::write_checkpoint(&base.join("d/checkpoint.json"), &ck).unwrap();
     let c = gmlg::experiments::checkpoint::read_checkpoint(&base.join("d")).unwrap();
     let opts = RunOptions {
         cfg: PileConfig::new(14, 7),

@@ -871,3 +871,81 @@ fn slurm_array_with_merge_job_equals_local_and_resubmission_redoes_only_the_miss
     assert_eq!(tree(&a.join("merged")), tree(&b.join("merged")));
     let _ = std::fs::remove_dir_all(base);
 }
+
+#[test]
+fn a_done_task_whose_files_were_damaged_is_reported_rerun_and_never_merged() {
+    let d = scratch("damaged").join("sw");
+    plan(&d, "1", "1");
+    ok(&["sweep", "local", s(&d), "--quiet"]);
+    // The tasks' measurements (run.json and done.json also hold times and hosts).
+    let outputs = |d: &Path| {
+        let mut t = tree(&d.join("tasks"));
+        t.retain(|k, _| k.ends_with("grains.csv") || k.ends_with("pile.png"));
+        t
+    };
+    let good = outputs(&d);
+    let csv = d.join("tasks/0001/grains.csv");
+    let full = std::fs::read(&csv).unwrap();
+    let marker: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.join("tasks/0001/done.json")).unwrap()).unwrap();
+    assert_eq!(marker["files"]["grains.csv"]["bytes"], full.len() as u64);
+    // Half the rows, then a cut mid-row, then one changed digit: each is damage.
+    let half = full.len() / 2;
+    let cut_mid_row = full.iter().rposition(|&b| b == b'\n').unwrap() - 3;
+    let mut changed = full.clone();
+    let k = full.len() - 4;
+    changed[k] = if changed[k] == b'1' { b'2' } else { b'1' };
+    for (what, bytes) in [
+        ("half the rows", full[..half].to_vec()),
+        ("cut mid-row", full[..cut_mid_row].to_vec()),
+        ("a changed digit", changed),
+    ] {
+        std::fs::write(&csv, &bytes).unwrap();
+        let st = ok(&["sweep", "status", s(&d)]);
+        assert!(st.contains("damaged"), "{what}: {st}");
+        assert!(st.contains("1 damaged (to be rerun)"), "{what}: {st}");
+        let err = fails(&["sweep", "merge", s(&d)], 1);
+        assert!(err.contains("(1 damaged)"), "{what}: {err}");
+        assert!(!d.join("merged").exists(), "{what}: nothing merged");
+        // `sweep local` reruns exactly the damaged task, to the same bytes.
+        let out = ok(&["sweep", "local", s(&d)]);
+        assert!(out.contains(": 1 tasks ran"), "{what}: {out}");
+        assert!(outputs(&d) == good, "{what}: rerun to the same files");
+    }
+    ok(&["sweep", "merge", s(&d)]);
+}
+
+#[test]
+fn two_concurrent_local_runs_of_one_sweep_both_succeed_and_run_each_task_once() {
+    let d = scratch("concurrent").join("sw");
+    plan(&d, "3", "2");
+    let spawn = || {
+        Command::new(GMLG)
+            .args(["sweep", "local", s(&d), "--jobs", "1", "--quiet"])
+            .env_remove("SLURM_ARRAY_TASK_ID")
+            .env_remove("SLURM_ARRAY_JOB_ID")
+            .env_remove("SLURM_JOB_ID")
+            .output()
+    };
+    let (a, b) = std::thread::scope(|sc| {
+        let a = sc.spawn(spawn);
+        let b = sc.spawn(spawn);
+        (a.join().unwrap().unwrap(), b.join().unwrap().unwrap())
+    });
+    for o in [&a, &b] {
+        assert!(
+            o.status.success(),
+            "{}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+    let ran = |o: &Output| -> usize {
+        let t = String::from_utf8_lossy(&o.stdout);
+        let i = t.find(" tasks ran").expect("summary");
+        t[..i].rsplit(' ').next().unwrap().parse().unwrap()
+    };
+    assert_eq!(ran(&a) + ran(&b), 12, "each of the 12 tasks ran once");
+    let st = ok(&["sweep", "status", s(&d)]);
+    assert!(st.contains("12 done"), "{st}");
+}

@@ -23,6 +23,30 @@ pub fn at_least_one<T: std::str::FromStr + PartialOrd + From<u8>>(s: &str) -> Re
     }
 }
 
+/// The largest image scale (pixels per node spacing): an L = 80 box is then about
+/// 5 000 × 8 000 pixels, 120 MB of RGB; larger scales only ask for memory.
+pub const MAX_SCALE: u32 = 64;
+
+/// An image scale of PNG frames: 2 to [`MAX_SCALE`] pixels per node spacing.
+pub fn png_scale(s: &str) -> Result<u32, String> {
+    scale_in(s, 2)
+}
+
+/// An image scale of recorded frames: 1 to [`MAX_SCALE`] pixels per node spacing.
+pub fn record_scale(s: &str) -> Result<u32, String> {
+    scale_in(s, 1)
+}
+
+fn scale_in(s: &str, lo: u32) -> Result<u32, String> {
+    match s.trim().parse::<u32>() {
+        Ok(v) if (lo..=MAX_SCALE).contains(&v) => Ok(v),
+        Ok(_) => Err(format!(
+            "must be {lo} to {MAX_SCALE} pixels per node spacing"
+        )),
+        Err(_) => Err("not a whole number".into()),
+    }
+}
+
 /// The most worker threads a command accepts: a few per core (more only oversubscribes).
 pub fn max_threads() -> usize {
     8 * std::thread::available_parallelism().map_or(1, |n| n.get())

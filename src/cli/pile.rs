@@ -57,8 +57,12 @@ pub struct PileArgs {
     /// Overwrite an existing output directory.
     #[arg(long)]
     force: bool,
-    /// Continue the interrupted run in DIR (all other settings come from its checkpoint).
-    #[arg(long, value_name = "DIR")]
+    /// Continue the interrupted run in DIR (all other settings come from its checkpoint, so
+    /// giving one of them is refused rather than ignored).
+    #[arg(long, value_name = "DIR", conflicts_with_all = [
+        "size", "grains", "warmup", "max_updates_per_grain", "seed", "out", "force",
+        "full_updates", "p_mu", "p_k", "p_g", "rules",
+    ])]
     resume: Option<PathBuf>,
     /// Seconds between checkpoints (one is also written when the run starts and when its
     /// warm-up ends, so a killed run loses at most this much work).

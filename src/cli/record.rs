@@ -1,6 +1,7 @@
 //! The `--record`/`--png` options of gas, pile and silo: what to record, and the recorder
 //! that does it.
 
+use super::args::{at_least_one, png_scale, record_scale};
 use super::fail::{DEFAULT, flagged, usage};
 use anyhow::{Context, Result};
 use clap::Args;
@@ -28,19 +29,19 @@ pub struct RecordArgs {
     /// A lattice frame (image and exact state) every K updates, plus the first of each
     /// recorded grain; metrics and events are kept for every update. `gmlg replay`
     /// re-simulates the updates between frames exactly.
-    #[arg(long, value_name = "K", default_value_t = 1)]
+    #[arg(long, value_name = "K", default_value_t = 1, value_parser = at_least_one::<u64>)]
     pub record_every: u64,
     /// Pixels per node spacing of the recorded lattice image.
-    #[arg(long, value_name = "S", default_value_t = 4)]
+    #[arg(long, value_name = "S", default_value_t = 4, value_parser = record_scale)]
     pub record_scale: u32,
     /// Also write PNG frames into DIR (names sort in time order), under the same selection.
     #[arg(long, value_name = "DIR")]
     pub png: Option<PathBuf>,
     /// A PNG frame every K updates (plus the first of each recorded grain).
-    #[arg(long, value_name = "K", default_value_t = 10)]
+    #[arg(long, value_name = "K", default_value_t = 10, value_parser = at_least_one::<u64>)]
     pub png_every: u64,
     /// Pixels per node spacing of the PNG frames.
-    #[arg(long, value_name = "S", default_value_t = 8)]
+    #[arg(long, value_name = "S", default_value_t = 8, value_parser = png_scale)]
     pub png_scale: u32,
     /// Draw each node's net velocity as an arrow in the PNG frames.
     #[arg(long)]
@@ -81,14 +82,6 @@ impl RecordArgs {
         if !self.active() && (self.record_grains.is_some() || self.record_min_lifetime.is_some()) {
             return Err(usage(
                 "--record-grains and --record-min-lifetime need --record FILE or --png DIR",
-            ));
-        }
-        if self.record_every == 0 || self.png_every == 0 {
-            return Err(usage("--record-every and --png-every must be at least 1"));
-        }
-        if self.record_scale < 1 || self.png_scale < 2 {
-            return Err(usage(
-                "--record-scale must be at least 1 and --png-scale at least 2",
             ));
         }
         if let Some(p) = &self.record {

@@ -1,6 +1,7 @@
 //! `gmlg replay`: a recording's summary, exact replay (re-simulation checked against every
 //! recorded state hash), PNG frames and conversion to Rerun.
 
+use super::args::{at_least_one, png_scale};
 use super::fail::{DEFAULT, Failure, render, usage};
 use anyhow::{Context, Result};
 use clap::Args;
@@ -40,10 +41,10 @@ pub struct ReplayArgs {
     #[arg(long, value_name = "DIR")]
     png: Option<PathBuf>,
     /// A PNG frame every K updates (plus each stretch's first).
-    #[arg(long, value_name = "K", default_value_t = 1)]
+    #[arg(long, value_name = "K", default_value_t = 1, value_parser = at_least_one::<u64>)]
     png_every: u64,
     /// Pixels per node spacing of the PNG frames.
-    #[arg(long, value_name = "S", default_value_t = 8)]
+    #[arg(long, value_name = "S", default_value_t = 8, value_parser = png_scale)]
     png_scale: u32,
     /// Draw each node's net velocity as an arrow in the PNG frames.
     #[arg(long)]
@@ -92,9 +93,9 @@ pub fn run(a: ReplayArgs) -> Result<ExitCode> {
     if let Some(d) = &a.png {
         sinks.push(Box::new(gmlg::record::png_out::PngSink::create(
             d,
-            a.png_every.max(1),
+            a.png_every,
             RenderOptions {
-                scale: a.png_scale.max(2),
+                scale: a.png_scale,
                 arrows: a.png_arrows,
             },
         )?));

@@ -289,9 +289,7 @@ fn local_cmd(dir: &Path, jobs: Option<usize>, quiet: bool) -> Result<ExitCode> {
     let s = load(dir)?;
     let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let st = s.status();
-    let pending: Vec<usize> = (0..st.len())
-        .filter(|&i| matches!(st[i], TaskState::Missing | TaskState::Failed(_)))
-        .collect();
+    let pending: Vec<usize> = (0..st.len()).filter(|&i| st[i].pending()).collect();
     let b = bar(s.grains_of(&pending), quiet, "grains");
     b.set_prefix(format!("sweep {} tasks", pending.len()));
     let finished = std::sync::atomic::AtomicUsize::new(0);
@@ -380,7 +378,10 @@ fn status_cmd(dir: &Path, json: bool) -> Result<ExitCode> {
     let st = s.status();
     let count = |name: &str| st.iter().filter(|x| x.name() == name).count();
     let detail = |x: &TaskState| match x {
-        TaskState::Running(d) | TaskState::Failed(d) | TaskState::Foreign(d) => Some(d.clone()),
+        TaskState::Running(d)
+        | TaskState::Failed(d)
+        | TaskState::Foreign(d)
+        | TaskState::Damaged(d) => Some(d.clone()),
         _ => None,
     };
     if json {
@@ -395,7 +396,7 @@ fn status_cmd(dir: &Path, json: bool) -> Result<ExitCode> {
             "{}",
             serde_json::json!({"sweep_id": s.header.sweep_id, "tasks": tasks,
                 "done": count("done"), "running": count("running"), "missing": count("missing"),
-                "failed": count("failed"), "foreign": count("foreign")})
+                "failed": count("failed"), "foreign": count("foreign"), "damaged": count("damaged")})
         );
         return Ok(ExitCode::SUCCESS);
     }
@@ -414,6 +415,9 @@ fn status_cmd(dir: &Path, json: bool) -> Result<ExitCode> {
         match count("foreign") {
             0 => String::new(),
             k => format!(", {k} with output of another sweep"),
+        } + &match count("damaged") {
+            0 => String::new(),
+            k => format!(", {k} damaged (to be rerun)"),
         }
     );
     Ok(ExitCode::SUCCESS)

@@ -1,7 +1,12 @@
 //! `checkpoint.json`: a half-pile run's state at a grain boundary (lattice, counters, the
 //! driver's state, the bytes of `grains.csv` it covers, and the support values of a rule set
-//! with memory), its one writer ([`Pile::checkpoint`]) and reader ([`read_checkpoint`],
-//! [`Pile::restore`]).
+//! with memory), its one writer ([`Pile::checkpoint`], [`write_checkpoint`]) and reader
+//! ([`read_checkpoint`], [`Pile::restore`]).
+//!
+//! Integrity: the file ends in a `checksum` (FNV-1a 64 of the text before it), so an edited or
+//! damaged file is refused; it holds the state hash of the lattice it describes (checked after
+//! restoring, so a corrupted state is refused) and the hash of the `grains.csv` prefix it covers
+//! (checked by the driver before it appends, with the row count against the driver's state).
 
 use super::pile::{Pile, PileConfig};
 use crate::engine::step::{remembered_support, restore_support};
@@ -31,6 +36,10 @@ pub struct Checkpoint {
     pub driver: serde_json::Value,
     /// Bytes of grains.csv covered by this checkpoint.
     pub csv_bytes: u64,
+    /// FNV-1a 64 of those bytes, 16 hex digits.
+    pub csv_hash: String,
+    /// [`crate::World::state_hash`] of the lattice below, 16 hex digits.
+    pub state_hash: String,
     pub node_hex: String,
     pub hb_hex: String,
     /// The support values of a rule set with support `memory` (they are part of the state
@@ -61,11 +70,14 @@ fn unhex(s: &str) -> Option<Vec<u8>> {
 }
 
 impl Pile {
+    /// The checkpoint of this pile, with the driver's state and the `grains.csv` prefix it
+    /// covers (`csv_bytes` bytes hashing to `csv_hash`).
     pub fn checkpoint(
         &self,
         rules: &Rules,
         driver: serde_json::Value,
         csv_bytes: u64,
+        csv_hash: u64,
     ) -> Checkpoint {
         let remembered = (rules.support_memory() != MEMORY_OFF)
             .then(|| remembered_support(&self.world))
@@ -83,6 +95,8 @@ impl Pile {
             outflow_potential: self.world.outflow_potential,
             driver,
             csv_bytes,
+            csv_hash: format!("{csv_hash:016x}"),
+            state_hash: format!("{:016x}", self.world.state_hash()),
             node_hex: hex(&self.world.node),
             hb_hex: hex(&self.world.hb),
             support_hex: remembered.map(|(b, _)| hex(b)),
@@ -127,8 +141,27 @@ impl Pile {
         }
         p.grains = c.grains;
         p.capped = c.capped;
+        let h = format!("{:016x}", p.world.state_hash());
+        if h != c.state_hash {
+            return Err(GmlgError::state(format!(
+                "the checkpoint's lattice hashes to {h}, not to its recorded {}: the state is damaged; start the run again",
+                c.state_hash
+            )));
+        }
         Ok(p)
     }
+}
+
+/// The end of a checkpoint file: `,"checksum":"` 16 hex digits `"}`.
+const SUM_KEY: &str = ",\"checksum\":\"";
+const SUM_TAIL: usize = SUM_KEY.len() + 16 + 2;
+
+/// Write `c` to `path` atomically, sealed with its checksum.
+pub fn write_checkpoint(path: &Path, c: &Checkpoint) -> Result<(), GmlgError> {
+    let body = serde_json::to_string(c).expect("a checkpoint serializes");
+    let sum = crate::ruleset::tables::fnv1a(body.as_bytes());
+    let text = format!("{}{SUM_KEY}{sum:016x}\"}}", &body[..body.len() - 1]);
+    crate::io::write_atomic(path, text.as_bytes())
 }
 
 /// The checkpoint left in an interrupted run directory `dir`.
@@ -140,5 +173,29 @@ pub fn read_checkpoint(dir: &Path) -> Result<Checkpoint, GmlgError> {
             "no checkpoint.json: not an interrupted pile run directory",
         ));
     }
-    crate::io::read_json(&p)
+    let text = crate::io::read_text(&p)?;
+    let text = text.trim_end();
+    let damaged = |why: &str| {
+        GmlgError::checkpoint(
+            &p,
+            format!("{why}: it cannot be trusted to continue the run exactly; start the run again"),
+        )
+    };
+    let cut = text.len().checked_sub(SUM_TAIL).filter(|&i| {
+        text.is_char_boundary(i) && text[i..].starts_with(SUM_KEY) && text.ends_with("\"}")
+    });
+    let Some(i) = cut else {
+        return Err(damaged(
+            "has no checksum at its end (cut short, edited, or written by an older gmlg)",
+        ));
+    };
+    let body = format!("{}}}", &text[..i]);
+    let want = &text[i + SUM_KEY.len()..text.len() - 2];
+    let got = format!("{:016x}", crate::ruleset::tables::fnv1a(body.as_bytes()));
+    if got != want {
+        return Err(damaged(&format!(
+            "its content hashes to {got}, not to its checksum {want} (damaged or edited)"
+        )));
+    }
+    serde_json::from_str(&body).map_err(|e| GmlgError::format(&p, e.line(), e.to_string()))
 }

@@ -1,7 +1,7 @@
 //! Long runs of the half-pile experiment: warm-up, measurement, `grains.csv`, `run.json`,
 //! atomic checkpoints and exact resume.
 
-use super::checkpoint::{CHECKPOINT, Checkpoint};
+use super::checkpoint::{CHECKPOINT, Checkpoint, write_checkpoint};
 use super::pile::{Pile, PileConfig};
 use super::warmup::{AUTO_CRITERION, AUTO_MAX_WINDOWS, auto_span, auto_window, trend_test};
 use crate::engine::rules::Rules;
@@ -141,7 +141,12 @@ pub fn run_pile_observed(
     obs: &mut dyn Observer,
 ) -> Result<RunSummary, GmlgError> {
     let t0 = Instant::now();
-    let (mut pile, mut st, covered) = start(opts, rules, resume.as_ref())?;
+    let (mut pile, mut st) = start(opts, rules, resume.as_ref())?;
+    let covered = resume.as_ref().map(|c| Covered {
+        bytes: c.csv_bytes,
+        hash: c.csv_hash.clone(),
+        rows: st.measured,
+    });
     let mut csv = GrainsOut::open(&opts.out.join(GRAINS), covered)?;
     let ckpt_path = opts.out.join(CHECKPOINT);
     let save = |pile: &Pile, st: &DriverState, csv: &mut GrainsOut| -> Result<(), GmlgError> {
@@ -150,9 +155,9 @@ pub fn run_pile_observed(
             rules,
             serde_json::to_value(st).expect("state serializes"),
             csv.written,
+            csv.hash,
         );
-        let text = serde_json::to_string(&c).expect("checkpoint serializes");
-        crate::io::write_atomic(&ckpt_path, text.as_bytes())
+        write_checkpoint(&ckpt_path, &c)
     };
     // A checkpoint from the start (a run killed before its first timed checkpoint can still be
     // resumed) and one when the warm-up ends (the longest stretch without output).
@@ -229,19 +234,18 @@ pub fn run_pile_observed(
     Ok(summary)
 }
 
-/// The pile, driver state and bytes of `grains.csv` a run starts from: fresh, or a
-/// checkpoint made with these rules.
+/// The pile and driver state a run starts from: fresh, or a checkpoint made with these rules.
 fn start(
     opts: &RunOptions,
     rules: &Rules,
     resume: Option<&Checkpoint>,
-) -> Result<(Pile, DriverState, u64), GmlgError> {
+) -> Result<(Pile, DriverState), GmlgError> {
     let Some(c) = resume else {
         let st = DriverState {
             warming: opts.warmup != Warmup::Grains(0),
             ..Default::default()
         };
-        return Ok((Pile::new(opts.cfg.clone())?, st, 0));
+        return Ok((Pile::new(opts.cfg.clone())?, st));
     };
     let path = opts.out.join(CHECKPOINT);
     let hash = format!("{:016x}", rules.set.rules_hash());
@@ -266,7 +270,7 @@ fn start(
     }
     let st: DriverState = serde_json::from_value(c.driver.clone())
         .map_err(|e| GmlgError::checkpoint(&path, format!("driver state: {e}")))?;
-    Ok((Pile::restore(c)?, st, c.csv_bytes))
+    Ok((Pile::restore(c)?, st))
 }
 
 /// `run.json` of a run: `session` is (grains dropped, first update) of this invocation.
@@ -315,15 +319,86 @@ fn summary(
 struct GrainsOut {
     path: PathBuf,
     csv: std::io::BufWriter<std::fs::File>,
-    /// Bytes written so far (what a checkpoint covers).
+    /// Bytes written so far (what a checkpoint covers), and their FNV-1a 64 hash.
     written: u64,
+    hash: u64,
+}
+
+/// The prefix of `grains.csv` a checkpoint covers: its length, hash and rows below the header.
+struct Covered {
+    bytes: u64,
+    hash: String,
+    rows: u64,
+}
+
+/// Check that `path` still holds the prefix `c` a checkpoint covers (length, hash, this
+/// version's header, one row per measured grain); its hash.
+fn check_prefix(path: &Path, c: &Covered) -> Result<u64, GmlgError> {
+    let bytes = match std::fs::read(path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
+        Err(e) => return Err(GmlgError::io(format!("reading {}", path.display()), e)),
+    };
+    let refuse = |what: String| {
+        GmlgError::input(
+            path,
+            format!("{what}: the run cannot be continued exactly; start it again"),
+        )
+    };
+    // A shorter file (deleted, truncated or replaced since the checkpoint) would be padded
+    // with NUL bytes, a hole in the data.
+    let Some(prefix) = bytes.get(..c.bytes as usize) else {
+        return Err(refuse(format!(
+            "holds {} bytes but the checkpoint covers the first {}; the file was truncated or replaced after the checkpoint",
+            bytes.len(),
+            c.bytes
+        )));
+    };
+    let h = crate::ruleset::tables::fnv1a(prefix);
+    if format!("{h:016x}") != c.hash {
+        return Err(refuse(format!(
+            "its first {} bytes hash to {h:016x}, not to the checkpoint's {}; the file was changed after the checkpoint",
+            c.bytes, c.hash
+        )));
+    }
+    // Rows of another version would mix two widths in one file.
+    let head = prefix.split(|&b| b == b'\n').next().unwrap_or_default();
+    if head != HEADER.as_bytes() {
+        return Err(GmlgError::format(
+            path,
+            1,
+            format!(
+                "not this version's header ({HEADER}): resuming would mix rows of two widths; start the run again"
+            ),
+        ));
+    }
+    if !prefix.ends_with(b"\n") {
+        return Err(refuse(
+            "the checkpoint's prefix ends in the middle of a row".into(),
+        ));
+    }
+    let rows = prefix.iter().filter(|&&b| b == b'\n').count() as u64 - 1; // the header's
+    if rows != c.rows {
+        return Err(refuse(format!(
+            "its covered part holds {rows} rows but the checkpoint's driver state counts {} measured grains",
+            c.rows
+        )));
+    }
+    Ok(h)
 }
 
 impl GrainsOut {
-    fn open(path: &Path, covered: u64) -> Result<GrainsOut, GmlgError> {
+    /// Open `path` for a fresh run (`covered` None: a new file with the header) or to continue
+    /// after the prefix a checkpoint covers, which must be there unchanged.
+    fn open(path: &Path, covered: Option<Covered>) -> Result<GrainsOut, GmlgError> {
         let io = |what: &str| {
             let ctx = format!("{what} {}", path.display());
             move |e| GmlgError::io(ctx, e)
+        };
+        // Checked before the file is opened (and created, if it was deleted).
+        let hash = match &covered {
+            None => crate::ruleset::tables::fnv1a(b""),
+            Some(c) => check_prefix(path, c)?,
         };
         let file = std::fs::OpenOptions::new()
             .create(true)
@@ -332,44 +407,19 @@ impl GrainsOut {
             .truncate(false)
             .open(path)
             .map_err(io("opening"))?;
-        // A resumed run keeps the first `covered` bytes: a shorter file (deleted, truncated or
-        // replaced since the checkpoint) would be padded with NUL bytes, a hole in the data.
-        let len = file.metadata().map_err(io("reading"))?.len();
-        if len < covered {
-            return Err(GmlgError::input(
-                path,
-                format!(
-                    "holds {len} bytes but the checkpoint covers the first {covered}: the file was truncated or replaced after the checkpoint, so the run cannot be continued exactly; start it again"
-                ),
-            ));
-        }
-        file.set_len(covered).map_err(io("truncating"))?;
+        let n = covered.as_ref().map_or(0, |c| c.bytes);
+        file.set_len(n).map_err(io("truncating"))?;
         let mut csv = std::io::BufWriter::new(file);
         csv.seek(std::io::SeekFrom::End(0))
             .map_err(io("seeking in"))?;
         let mut out = GrainsOut {
             path: path.to_path_buf(),
             csv,
-            written: covered,
+            written: n,
+            hash,
         };
-        if covered == 0 {
+        if covered.is_none() {
             out.write(&format!("{HEADER}\n"))?;
-        } else {
-            // A run resumed from a checkpoint appends this version's rows: the file must
-            // have this version's header, or rows of two widths would share one file.
-            let mut head = String::new();
-            let f = std::fs::File::open(path).map_err(io("reading"))?;
-            std::io::BufRead::read_line(&mut std::io::BufReader::new(f), &mut head)
-                .map_err(io("reading"))?;
-            if head.trim_end() != HEADER {
-                return Err(GmlgError::format(
-                    path,
-                    1,
-                    format!(
-                        "written with another header than this version's ({HEADER}): resuming would mix rows of two widths; start the run again"
-                    ),
-                ));
-            }
         }
         Ok(out)
     }
@@ -378,6 +428,7 @@ impl GrainsOut {
             .write_all(line.as_bytes())
             .map_err(|e| GmlgError::io(format!("writing {}", self.path.display()), e))?;
         self.written += line.len() as u64;
+        self.hash = crate::ruleset::tables::fnv1a_extend(self.hash, line.as_bytes());
         Ok(())
     }
     fn push(&mut self, rec: &GrainRecord) -> Result<(), GmlgError> {

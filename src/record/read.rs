@@ -129,10 +129,18 @@ pub fn read(path: &Path, allow_truncated: bool) -> Result<Recording, GmlgError> 
             _ => {}
         }
     }
-    if !saw_footer && truncated.is_none() {
-        let msg = format!(
-            "the file ends without an MCAP footer after {n_msg} complete messages (the recording was cut short)"
-        );
+    // The footer record can be complete while the closing magic bytes after it are not.
+    let end_magic = bytes.len() >= 16 && bytes.ends_with(mcap::MAGIC);
+    if (!saw_footer || !end_magic) && truncated.is_none() {
+        let msg = if saw_footer {
+            format!(
+                "the file ends without the closing MCAP magic bytes after {n_msg} complete messages (the recording was cut short)"
+            )
+        } else {
+            format!(
+                "the file ends without an MCAP footer after {n_msg} complete messages (the recording was cut short)"
+            )
+        };
         if !allow_truncated {
             return Err(GmlgError::recording(path, RecordingProblem::Truncated(msg)));
         }

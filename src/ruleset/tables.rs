@@ -97,7 +97,12 @@ pub struct TableSet {
 }
 
 pub fn fnv1a(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf29ce484222325;
+    fnv1a_extend(0xcbf29ce484222325, bytes)
+}
+
+/// FNV-1a 64 continued over `bytes` from the hash `h` of what came before (streaming:
+/// `fnv1a_extend(fnv1a(a), b) == fnv1a(a ++ b)`).
+pub fn fnv1a_extend(mut h: u64, bytes: &[u8]) -> u64 {
     for b in bytes {
         h ^= *b as u64;
         h = h.wrapping_mul(0x100000001b3);

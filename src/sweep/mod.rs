@@ -100,9 +100,28 @@ pub enum TaskState {
     Failed(String),
     /// Its output directory belongs to another sweep or another task line: why.
     Foreign(String),
+    /// Marked done, but a file differs from what `done.json` recorded (truncated, cut
+    /// mid-row, changed, missing): what. Rerun, never merged.
+    Damaged(String),
+}
+
+/// Whether a task's directory holds its finished output.
+pub(crate) enum Done {
+    Yes,
+    No,
+    /// Marked done, but its files do not match the marker: what differs.
+    Damaged(String),
 }
 
 impl TaskState {
+    /// Still to run: missing, failed, or damaged.
+    pub fn pending(&self) -> bool {
+        matches!(
+            self,
+            TaskState::Missing | TaskState::Failed(_) | TaskState::Damaged(_)
+        )
+    }
+
     pub fn name(&self) -> &'static str {
         match self {
             TaskState::Done => "done",
@@ -110,6 +129,7 @@ impl TaskState {
             TaskState::Missing => "missing",
             TaskState::Failed(_) => "failed",
             TaskState::Foreign(_) => "foreign",
+            TaskState::Damaged(_) => "damaged",
         }
     }
 }
@@ -233,15 +253,15 @@ impl Sweep {
         Ok(())
     }
 
-    /// Whether `tasks/NNNN` is complete for this sweep: `Ok(true)` done, `Ok(false)` absent or
-    /// incomplete, `Err` output of another sweep or another task line.
-    pub(crate) fn done_state(&self, n: usize) -> Result<bool, String> {
+    /// Whether `tasks/NNNN` is complete for this sweep: done, absent or incomplete, or damaged
+    /// (a file differs from its marker); `Err` output of another sweep or another task line.
+    pub(crate) fn done_state(&self, n: usize) -> Result<Done, String> {
         let d = self.task_dir(n);
         if !d.is_dir() {
-            return Ok(false);
+            return Ok(Done::No);
         }
         let Some(m) = read_json_opt::<DoneMarker>(&d.join(run::DONE)) else {
-            return Ok(false);
+            return Ok(Done::No);
         };
         if m.sweep_id != self.header.sweep_id {
             return Err(format!(
@@ -258,7 +278,25 @@ impl Sweep {
                 d.display()
             ));
         }
-        Ok(true)
+        for (name, want) in &m.files {
+            let p = d.join(name);
+            let got = std::fs::read(&p).map(|b| run::FileSum::of(&b));
+            let why = match got {
+                Err(e) => format!("{}: {e}", p.display()),
+                Ok(g) if g.bytes != want.bytes => format!(
+                    "{} holds {} bytes, done.json recorded {}",
+                    p.display(),
+                    g.bytes,
+                    want.bytes
+                ),
+                Ok(g) if g.fnv != want.fnv => {
+                    format!("{} changed since done.json recorded it", p.display())
+                }
+                Ok(_) => continue,
+            };
+            return Ok(Done::Damaged(format!("{why}; it will be rerun")));
+        }
+        Ok(Done::Yes)
     }
 
     /// The state of every task.
@@ -277,9 +315,10 @@ impl Sweep {
         }
         (0..self.tasks.len())
             .map(|n| match self.done_state(n) {
-                Ok(true) => TaskState::Done,
+                Ok(Done::Yes) => TaskState::Done,
+                Ok(Done::Damaged(why)) => TaskState::Damaged(why),
                 Err(why) => TaskState::Foreign(why),
-                Ok(false) => {
+                Ok(Done::No) => {
                     if let Some(l) = read_json_opt::<LockInfo>(&self.lock_path(n))
                         && lock_live(&l)
                     {

@@ -2,7 +2,7 @@
 //! when complete with a `done.json` marker; a lock file per running task; a failure recorded
 //! in `tasks/NNNN.failed.json`. A complete task does nothing when run again.
 
-use super::{Sweep, Task, TaskState, hex};
+use super::{Done, Sweep, Task, TaskState, hex};
 use crate::engine::Rules;
 use crate::error::{ErrorKind, GmlgError};
 use crate::experiments::driver::{RunOptions, run_pile};
@@ -29,6 +29,42 @@ pub struct DoneMarker {
     pub slurm_job: Option<String>,
     pub finished_unix_ms: u64,
     pub wall_seconds: f64,
+    /// Every output file of the task (name → size and FNV-1a 64 hash), checked before the
+    /// task counts as done (absent in markers of older versions: not checked).
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub files: std::collections::BTreeMap<String, FileSum>,
+}
+
+/// A file's size and FNV-1a 64 hash (16 hex digits), as `done.json` records them.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FileSum {
+    pub bytes: u64,
+    pub fnv: String,
+}
+
+impl FileSum {
+    pub fn of(bytes: &[u8]) -> FileSum {
+        FileSum {
+            bytes: bytes.len() as u64,
+            fnv: format!("{:016x}", crate::ruleset::tables::fnv1a(bytes)),
+        }
+    }
+}
+
+/// The sums of every file in a finished task directory (`done.json` aside).
+fn file_sums(dir: &Path) -> Result<std::collections::BTreeMap<String, FileSum>, GmlgError> {
+    let io = |e| GmlgError::io(format!("reading {}", dir.display()), e);
+    let mut out = std::collections::BTreeMap::new();
+    for e in std::fs::read_dir(dir).map_err(io)? {
+        let e = e.map_err(io)?;
+        let name = e.file_name().to_string_lossy().to_string();
+        if name == DONE || !e.file_type().map_err(io)?.is_file() {
+            continue;
+        }
+        let b = std::fs::read(e.path()).map_err(io)?;
+        out.insert(name, FileSum::of(&b));
+    }
+    Ok(out)
 }
 
 /// The failure record `tasks/NNNN.failed.json`.
@@ -193,16 +229,17 @@ impl Sweep {
     ) -> Result<TaskOutcome, GmlgError> {
         self.check_index(n)?;
         match self.done_state(n) {
-            Ok(true) => return Ok(TaskOutcome::Skipped),
+            Ok(Done::Yes) => return Ok(TaskOutcome::Skipped),
             Err(why) => return Err(GmlgError::input(self.task_dir(n), why)),
-            Ok(false) => {}
+            // Damaged output is redone like missing output (it is removed below).
+            Ok(Done::No | Done::Damaged(_)) => {}
         }
         let tasks = self.dir.join("tasks");
         std::fs::create_dir_all(&tasks)
             .map_err(|e| GmlgError::io(format!("creating {}", tasks.display()), e))?;
         let _lock = self.take_lock(n)?;
         // Someone may have finished it between the check and the lock.
-        if let Ok(true) = self.done_state(n) {
+        if let Ok(Done::Yes) = self.done_state(n) {
             return Ok(TaskOutcome::Skipped);
         }
         // We hold the lock: every other tmp dir of this task is a leftover.
@@ -228,6 +265,7 @@ impl Sweep {
                 slurm_job: slurm_job(),
                 finished_unix_ms: now_ms(),
                 wall_seconds: secs,
+                files: file_sums(&tmp)?,
             };
             crate::io::write_atomic(
                 &tmp.join(DONE),
@@ -237,7 +275,7 @@ impl Sweep {
             )?;
             let fin = self.task_dir(n);
             if fin.exists() {
-                // Incomplete output of an earlier attempt (no valid done.json).
+                // Incomplete or damaged output of an earlier attempt.
                 std::fs::remove_dir_all(&fin)
                     .map_err(|e| GmlgError::io(format!("removing {}", fin.display()), e))?;
             }
@@ -352,7 +390,7 @@ impl Sweep {
         let pending: Vec<usize> = states
             .iter()
             .enumerate()
-            .filter(|(_, s)| matches!(s, TaskState::Missing | TaskState::Failed(_)))
+            .filter(|(_, s)| s.pending())
             .map(|(n, _)| n)
             .collect();
         let running_elsewhere = states
@@ -385,6 +423,8 @@ impl Sweep {
             match r {
                 Ok(TaskOutcome::Ran(_)) => rep.ran += 1,
                 Ok(TaskOutcome::Skipped) => rep.skipped += 1,
+                // Taken by another runner between the status and the lock: not a failure.
+                Err(e) if matches!(e.kind(), ErrorKind::Busy { .. }) => rep.running_elsewhere += 1,
                 Err(e) => rep.failed.push((n, e.to_string())),
             }
         }

@@ -1,7 +1,7 @@
 //! Slurm job arrays for a sweep: `slurm/array.sbatch` (one array task per manifest task)
 //! and `slurm/merge.sbatch` (the merge, after the array), and `sbatch` itself.
 
-use super::{Sweep, TaskState};
+use super::Sweep;
 use crate::error::{ErrorKind, GmlgError, Setting};
 use std::path::{Path, PathBuf};
 
@@ -86,9 +86,7 @@ impl Sweep {
         let idx: Vec<usize> = if o.unfinished_only {
             let st = self.status();
             self.check_foreign(&st)?;
-            (0..n)
-                .filter(|&i| matches!(st[i], TaskState::Missing | TaskState::Failed(_)))
-                .collect()
+            (0..n).filter(|&i| st[i].pending()).collect()
         } else {
             (0..n).collect()
         };
