@@ -949,3 +949,29 @@ fn two_concurrent_local_runs_of_one_sweep_both_succeed_and_run_each_task_once() 
     let st = ok(&["sweep", "status", s(&d)]);
     assert!(st.contains("12 done"), "{st}");
 }
+
+#[test]
+fn a_plan_of_more_tasks_than_a_sweep_holds_is_refused_at_once_and_writes_nothing() {
+    let d = scratch("huge").join("sw");
+    let err = fails(
+        &[
+            "sweep",
+            "plan",
+            "--sizes",
+            "8,10",
+            "--pmu",
+            "0.5",
+            "--runs",
+            "100000000",
+            "--grains",
+            "10",
+            "--out",
+            s(&d),
+        ],
+        2,
+    );
+    assert!(err.contains("--runs 100000000"), "{err}");
+    assert!(err.contains("200000000 tasks"), "{err}");
+    assert!(err.contains("split it into several sweeps"), "{err}");
+    assert!(!d.exists(), "nothing written");
+}

@@ -394,6 +394,20 @@ impl PlanSpec {
         if self.runs == 0 {
             return Err(GmlgError::setting(Setting::Runs, 0, "at least one run"));
         }
+        // Checked before the task list is built: a typo in --runs would otherwise fill the
+        // memory and the disk with task lines.
+        let tasks =
+            (self.sizes.len() as u64 * self.p_mu.len() as u64).saturating_mul(self.runs as u64);
+        if tasks > MAX_TASKS {
+            return Err(GmlgError::setting(
+                Setting::Runs,
+                self.runs,
+                format!(
+                    "{tasks} tasks (sizes × frictions × runs) is more than one sweep holds ({MAX_TASKS}; the manifest alone would take about {} MB): split it into several sweeps",
+                    tasks * 250 / 1_000_000
+                ),
+            ));
+        }
         Ok(())
     }
 
@@ -437,6 +451,9 @@ impl PlanSpec {
 }
 
 /// The header and tasks of a plan (nothing written).
+/// The most tasks one sweep holds.
+pub const MAX_TASKS: u64 = 1_000_000;
+
 pub fn plan_tasks(spec: &PlanSpec) -> Result<(Header, Vec<Task>), GmlgError> {
     spec.check_lists()?;
     let mut tasks = Vec::new();
