@@ -27,6 +27,18 @@ pub(super) fn bad(path: &Path, msg: impl std::fmt::Display) -> GmlgError {
     GmlgError::recording(path, RecordingProblem::Invalid(msg.to_string()))
 }
 
+/// What a file that may be cut short lacks at its end: its footer record, or the closing
+/// magic bytes after a complete footer.
+fn missing_end(bytes: &[u8], saw_footer: bool) -> Option<&'static str> {
+    if !saw_footer {
+        Some("an MCAP footer")
+    } else if bytes.len() < 16 || !bytes.ends_with(mcap::MAGIC) {
+        Some("the closing MCAP magic bytes")
+    } else {
+        None
+    }
+}
+
 /// Read and validate a recording. A file cut short (a run killed without warning) is an
 /// error unless `allow_truncated`, which keeps every complete record before the cut.
 pub fn read(path: &Path, allow_truncated: bool) -> Result<Recording, GmlgError> {
@@ -129,18 +141,12 @@ pub fn read(path: &Path, allow_truncated: bool) -> Result<Recording, GmlgError> 
             _ => {}
         }
     }
-    // The footer record can be complete while the closing magic bytes after it are not.
-    let end_magic = bytes.len() >= 16 && bytes.ends_with(mcap::MAGIC);
-    if (!saw_footer || !end_magic) && truncated.is_none() {
-        let msg = if saw_footer {
-            format!(
-                "the file ends without the closing MCAP magic bytes after {n_msg} complete messages (the recording was cut short)"
-            )
-        } else {
-            format!(
-                "the file ends without an MCAP footer after {n_msg} complete messages (the recording was cut short)"
-            )
-        };
+    if let Some(what) = missing_end(&bytes, saw_footer)
+        && truncated.is_none()
+    {
+        let msg = format!(
+            "the file ends without {what} after {n_msg} complete messages (the recording was cut short)"
+        );
         if !allow_truncated {
             return Err(GmlgError::recording(path, RecordingProblem::Truncated(msg)));
         }
