@@ -192,9 +192,9 @@ pub enum OutputProblem {
     NotWritable(std::io::Error),
     /// Another run is writing into it.
     #[error(
-        "in use by a running gmlg (pid {pid}): two runs would mix their files; wait for it, or remove its .gmlg.lock if no process {pid} runs"
+        "in use by a running gmlg ({holder}): two runs would mix their files; wait for it, or remove its .gmlg.lock if that process no longer runs"
     )]
-    InUse { pid: u32 },
+    InUse { holder: String },
 }
 
 /// Why a recording cannot be read or replayed.

@@ -152,7 +152,7 @@ fn a_directory_in_use_is_refused_to_a_second_run_even_with_force_and_freed_when_
     let (c, _, err) = gmlg(&second);
     assert_eq!(c, 2, "{err}");
     assert!(
-        err.contains(&format!("in use by a running gmlg (pid {})", child.id())),
+        err.contains(&format!("in use by a running gmlg (pid {} on", child.id())),
         "{err}"
     );
     let (c, _, err) = gmlg(&["pile", "--resume", o, "--quiet"]);
@@ -545,4 +545,87 @@ fn an_mcap_without_its_closing_magic_is_cut_short_not_accepted() {
             "everything before the cut: {out}"
         );
     }
+}
+
+/// The first `tasks/NNNN.tmp-*` directory of sweep `d` holding a checkpoint, if any.
+fn task_checkpoint(d: &Path) -> Option<std::path::PathBuf> {
+    std::fs::read_dir(d.join("tasks"))
+        .ok()?
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| p.to_string_lossy().contains(".tmp-") && p.join("checkpoint.json").exists())
+}
+
+#[test]
+fn a_sweep_task_stopped_by_sigterm_keeps_its_checkpoint_and_the_next_run_continues_it_exactly() {
+    let d = scratch("sweep-sigterm");
+    let plan = |name: &str| {
+        let out = d.join(name);
+        let (c, _, err) = gmlg(&[
+            "sweep",
+            "plan",
+            "--sizes",
+            "12",
+            "--pmu",
+            "0.5",
+            "--runs",
+            "2",
+            "--grains",
+            "20000",
+            "--warmup",
+            "0",
+            "--seed",
+            "5",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(c, 0, "{err}");
+        out
+    };
+    let want = plan("reference");
+    let (c, _, err) = gmlg(&[
+        "sweep",
+        "local",
+        want.to_str().unwrap(),
+        "--jobs",
+        "1",
+        "--quiet",
+    ]);
+    assert_eq!(c, 0, "{err}");
+    // `sweep run` (one Slurm array task) and `sweep local` both stop on SIGTERM.
+    let cut = plan("cut");
+    let c_ = cut.to_str().unwrap();
+    for (args, task) in [
+        (vec!["sweep", "run", c_, "--task", "1"], 1),
+        (vec!["sweep", "local", c_, "--jobs", "1", "--quiet"], 0),
+    ] {
+        let mut child = spawn(&args);
+        let t0 = Instant::now();
+        while task_checkpoint(&cut).is_none() {
+            assert!(child.try_wait().unwrap().is_none(), "{args:?} ended early");
+            assert!(t0.elapsed() < Duration::from_secs(60), "no checkpoint");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        std::thread::sleep(Duration::from_millis(300));
+        signal(&child, libc::SIGTERM);
+        let o = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(143), "{args:?}: {err}");
+        assert!(err.contains(&format!("task {task} ")), "{err}");
+        assert!(err.contains("stopped by SIGTERM"), "{err}");
+        assert!(err.contains("checkpoint"), "{err}");
+        let (_, status, _) = gmlg(&["sweep", "status", c_]);
+        assert!(status.contains("interrupted"), "{status}");
+        assert!(!cut.join(format!("tasks/{task:04}/done.json")).exists());
+    }
+    let (c, _, err) = gmlg(&["sweep", "local", c_, "--jobs", "1", "--quiet"]);
+    assert_eq!(c, 0, "{err}");
+    for t in ["0000", "0001"] {
+        let g = |s: &Path| std::fs::read(s.join("tasks").join(t).join("grains.csv")).unwrap();
+        assert!(
+            g(&cut) == g(&want),
+            "task {t}: continued grains.csv differs"
+        );
+    }
+    assert!(task_checkpoint(&cut).is_none(), "nothing left behind");
 }

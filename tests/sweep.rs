@@ -261,7 +261,7 @@ fn a_task_runs_atomically_once_and_is_skipped_when_complete() {
         d.join("tasks/0001.lock"),
         format!(
             r#"{{"pid":{dead},"host":"{}","slurm_job":null,"started_unix_ms":0}}"#,
-            gmlg::sweep::hostname()
+            gmlg::io::lock::hostname()
         ),
     )
     .unwrap();
@@ -333,7 +333,7 @@ fn status_tells_done_running_missing_failed() {
         format!(
             r#"{{"pid":{},"host":"{}","slurm_job":null,"started_unix_ms":0}}"#,
             std::process::id(),
-            gmlg::sweep::hostname()
+            gmlg::io::lock::hostname()
         ),
     )
     .unwrap();

@@ -66,7 +66,7 @@ pub struct PileArgs {
     resume: Option<PathBuf>,
     /// Seconds between checkpoints (one is also written when the run starts and when its
     /// warm-up ends, so a killed run loses at most this much work).
-    #[arg(long, default_value_t = 60)]
+    #[arg(long, default_value_t = gmlg::experiments::driver::CHECKPOINT_EVERY.as_secs())]
     checkpoint_every: u64,
     /// Update the whole lattice every time instead of only the active region (identical
     /// results, much slower; for benchmarks and checks).

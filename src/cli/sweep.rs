@@ -271,7 +271,8 @@ fn run_cmd(dir: &Path, task: Option<usize>) -> Result<ExitCode> {
     };
     s.check_index(n).map_err(sweep_err)?;
     let what = s.tasks[n].describe();
-    match s.run_task(n, &|| {}).map_err(sweep_err)? {
+    let stop = super::signals::catch();
+    match s.run_task(n, &|| {}, stop).map_err(sweep_err)? {
         TaskOutcome::Skipped => println!(
             "task {n} ({what}): already complete in {}, nothing to do",
             s.task_dir(n).display()
@@ -281,8 +282,34 @@ fn run_cmd(dir: &Path, task: Option<usize>) -> Result<ExitCode> {
             s.tasks[n].seed(),
             s.task_dir(n).display()
         ),
+        TaskOutcome::Stopped(left) => return Ok(stopped(&s, &[(n, left)])),
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Report tasks a signal stopped (what they left, how to continue); the exit code 128 + signal.
+fn stopped(s: &Sweep, tasks: &[(usize, Option<PathBuf>)]) -> ExitCode {
+    let sig = super::signals::caught().unwrap_or(libc::SIGTERM);
+    for (n, left) in tasks {
+        let left = match left {
+            Some(d) => format!(
+                "its checkpoint in {}, which the next run continues",
+                d.display()
+            ),
+            None => "nothing (it starts again)".into(),
+        };
+        eprintln!(
+            "task {n} ({}): stopped by {}; left {left}",
+            s.tasks[*n].describe(),
+            super::signals::name(sig)
+        );
+    }
+    eprintln!(
+        "sweep {}: stopped; run it again (gmlg sweep local/run/submit {}) to continue",
+        s.header.sweep_id,
+        s.dir.display()
+    );
+    super::signals::exit_code(sig)
 }
 
 fn local_cmd(dir: &Path, jobs: Option<usize>, quiet: bool) -> Result<ExitCode> {
@@ -294,16 +321,28 @@ fn local_cmd(dir: &Path, jobs: Option<usize>, quiet: bool) -> Result<ExitCode> {
     b.set_prefix(format!("sweep {} tasks", pending.len()));
     let finished = std::sync::atomic::AtomicUsize::new(0);
     let t = Instant::now();
+    let stop = super::signals::catch();
     let rep = s
-        .run_local(jobs, &|| b.inc(1), &|n, r| {
-            let k = finished.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-            b.set_prefix(format!("sweep {k}/{} tasks", pending.len()));
-            if let Err(e) = r {
-                b.println(format!("task {n}: {e}"));
-            }
-        })
+        .run_local(
+            jobs,
+            &|| b.inc(1),
+            &|n, r| {
+                let k = finished.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                b.set_prefix(format!("sweep {k}/{} tasks", pending.len()));
+                if let Err(e) = r {
+                    b.println(format!("task {n}: {e}"));
+                }
+            },
+            stop,
+        )
         .map_err(sweep_err)?;
     b.finish_and_clear();
+    if super::signals::caught().is_some() {
+        for (n, e) in &rep.failed {
+            eprintln!("task {n}: {e}");
+        }
+        return Ok(stopped(&s, &rep.stopped));
+    }
     println!(
         "sweep {}: {} tasks ran, {} failed, {} already done, {} running elsewhere; {:.1} s with {jobs} jobs",
         s.header.sweep_id,
@@ -381,7 +420,8 @@ fn status_cmd(dir: &Path, json: bool) -> Result<ExitCode> {
         TaskState::Running(d)
         | TaskState::Failed(d)
         | TaskState::Foreign(d)
-        | TaskState::Damaged(d) => Some(d.clone()),
+        | TaskState::Damaged(d)
+        | TaskState::Interrupted(d) => Some(d.clone()),
         _ => None,
     };
     if json {
@@ -396,13 +436,14 @@ fn status_cmd(dir: &Path, json: bool) -> Result<ExitCode> {
             "{}",
             serde_json::json!({"sweep_id": s.header.sweep_id, "tasks": tasks,
                 "done": count("done"), "running": count("running"), "missing": count("missing"),
-                "failed": count("failed"), "foreign": count("foreign"), "damaged": count("damaged")})
+                "failed": count("failed"), "foreign": count("foreign"), "damaged": count("damaged"),
+                "interrupted": count("interrupted")})
         );
         return Ok(ExitCode::SUCCESS);
     }
     for (n, x) in st.iter().enumerate() {
         let d = detail(x).map_or(String::new(), |d| format!("  {d}"));
-        println!("{n:>5} {:<8} {}{d}", x.name(), s.tasks[n].describe());
+        println!("{n:>5} {:<11} {}{d}", x.name(), s.tasks[n].describe());
     }
     println!(
         "sweep {}: {} tasks: {} done, {} running, {} missing, {} failed{}",
@@ -418,6 +459,9 @@ fn status_cmd(dir: &Path, json: bool) -> Result<ExitCode> {
         } + &match count("damaged") {
             0 => String::new(),
             k => format!(", {k} damaged (to be rerun)"),
+        } + &match count("interrupted") {
+            0 => String::new(),
+            k => format!(", {k} interrupted (the next run continues their checkpoints)"),
         }
     );
     Ok(ExitCode::SUCCESS)

@@ -104,6 +104,10 @@ impl DriverState {
     }
 }
 
+/// The default time between checkpoints: what a killed run loses at most (one is also written
+/// when a run starts and when its warm-up ends).
+pub const CHECKPOINT_EVERY: Duration = Duration::from_secs(60);
+
 /// Everything a run needs besides the rules.
 #[derive(Clone, Debug)]
 pub struct RunOptions {

@@ -106,9 +106,7 @@ pub fn prepare_out_dir(
         if !out.is_dir() {
             return Err(fail(OutputProblem::NotADirectory));
         }
-        if let Some(pid) = lock::holder(out) {
-            return Err(fail(OutputProblem::InUse { pid }));
-        }
+        lock::check_free(out)?;
         if !overwrite {
             return Err(fail(OutputProblem::Exists));
         }

@@ -10,7 +10,8 @@
 //!     grains.csv run.json pile.png    (pile)  or  slope.csv angle.json silo.png (silo)
 //!     task.json                   the task line and the sweep id
 //!     done.json                   completion marker: sweep id, task, hash of the task line, host, time
-//! DIR/tasks/0007.tmp-<pid>/       a task being written (renamed to tasks/0007 when complete)
+//! DIR/tasks/0007.tmp-<pid>/       a task being written (renamed to tasks/0007 when complete;
+//!                                  a stopped pile task's checkpoint, continued by the next run)
 //! DIR/tasks/0007.lock             held while a task runs: pid, host, Slurm job
 //! DIR/tasks/0007.failed.json      the error of the last failed attempt (removed on success)
 //! DIR/slurm/array.sbatch          written by `gmlg sweep submit`, with merge.sbatch and logs/
@@ -59,11 +60,12 @@ pub mod slurm;
 pub use manifest::{
     FORMAT, Header, Kind, MANIFEST, PileTask, PlanSpec, SiloTask, Task, plan, plan_tasks,
 };
-pub use run::{TaskOutcome, hostname, run_task};
+pub use run::{TaskOutcome, run_task};
 
 use crate::engine::rng::splitmix;
 use crate::error::GmlgError;
-use run::{DoneMarker, FailedMarker, LockInfo, lock_live, pid_alive};
+use crate::io::lock::{LockInfo, pid_alive};
+use run::{DoneMarker, FailedMarker};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
@@ -103,6 +105,9 @@ pub enum TaskState {
     /// Marked done, but a file differs from what `done.json` recorded (truncated, cut
     /// mid-row, changed, missing): what. Rerun, never merged.
     Damaged(String),
+    /// An attempt was stopped or killed and left a checkpoint, which the next attempt
+    /// continues: where it is.
+    Interrupted(String),
 }
 
 /// Whether a task's directory holds its finished output.
@@ -114,11 +119,14 @@ pub(crate) enum Done {
 }
 
 impl TaskState {
-    /// Still to run: missing, failed, or damaged.
+    /// Still to run: missing, failed, damaged, or interrupted.
     pub fn pending(&self) -> bool {
         matches!(
             self,
-            TaskState::Missing | TaskState::Failed(_) | TaskState::Damaged(_)
+            TaskState::Missing
+                | TaskState::Failed(_)
+                | TaskState::Damaged(_)
+                | TaskState::Interrupted(_)
         )
     }
 
@@ -130,6 +138,7 @@ impl TaskState {
             TaskState::Failed(_) => "failed",
             TaskState::Foreign(_) => "foreign",
             TaskState::Damaged(_) => "damaged",
+            TaskState::Interrupted(_) => "interrupted",
         }
     }
 }
@@ -319,14 +328,26 @@ impl Sweep {
                 Ok(Done::Damaged(why)) => TaskState::Damaged(why),
                 Err(why) => TaskState::Foreign(why),
                 Ok(Done::No) => {
-                    if let Some(l) = read_json_opt::<LockInfo>(&self.lock_path(n))
-                        && lock_live(&l)
+                    if let Some(l) = LockInfo::read(&self.lock_path(n))
+                        && l.live()
                     {
                         return TaskState::Running(l.describe());
                     }
                     if let Some(p) = tmp.get(&n).and_then(|v| v.iter().find(|&&p| pid_alive(p))) {
                         return TaskState::Running(format!(
                             "pid {p}, writing tasks/{n:04}.tmp-{p}"
+                        ));
+                    }
+                    if let Some(p) = tmp.get(&n).and_then(|v| {
+                        v.iter().find(|&&p| {
+                            self.dir
+                                .join(format!("tasks/{n:04}.tmp-{p}"))
+                                .join(crate::experiments::checkpoint::CHECKPOINT)
+                                .is_file()
+                        })
+                    }) {
+                        return TaskState::Interrupted(format!(
+                            "checkpoint in tasks/{n:04}.tmp-{p}; the next run continues it"
                         ));
                     }
                     match read_json_opt::<FailedMarker>(&self.failed_path(n)) {

@@ -1,15 +1,20 @@
 //! Running the tasks of a sweep: each into `tasks/NNNN.tmp-PID/`, renamed to `tasks/NNNN/`
 //! when complete with a `done.json` marker; a lock file per running task; a failure recorded
-//! in `tasks/NNNN.failed.json`. A complete task does nothing when run again.
+//! in `tasks/NNNN.failed.json`. A complete task does nothing when run again. A pile task
+//! checkpoints into its tmp directory like `gmlg pile` does (when it starts, when its warm-up
+//! ends, every [`CHECKPOINT_EVERY`], and when a signal stops it): the next attempt continues
+//! from that checkpoint, so a Slurm time limit (SIGTERM) or a kill loses at most a minute.
 
 use super::{Done, Sweep, Task, TaskState, hex};
 use crate::engine::Rules;
 use crate::error::{ErrorKind, GmlgError};
-use crate::experiments::driver::{RunOptions, run_pile};
-use crate::experiments::silo::{run_silo, write_outputs};
+use crate::experiments::checkpoint::{Checkpoint, read_checkpoint};
+use crate::experiments::driver::{CHECKPOINT_EVERY, RunOptions, run_pile};
+use crate::experiments::silo::{run_silo_observed, write_outputs};
+use crate::io::lock::{Lock, Refused, hostname, slurm_job};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
 /// The completion marker of a task's directory.
 pub const DONE: &str = "done.json";
@@ -80,22 +85,10 @@ pub struct FailedMarker {
     pub failed_unix_ms: u64,
 }
 
-/// The lock `tasks/NNNN.lock`, held while a task runs.
-#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
-pub struct LockInfo {
-    pub pid: u32,
-    pub host: String,
-    pub slurm_job: Option<String>,
-    pub started_unix_ms: u64,
-}
-
-impl LockInfo {
-    pub(crate) fn describe(&self) -> String {
-        match &self.slurm_job {
-            Some(j) => format!("pid {} on {}, Slurm job {}", self.pid, self.host, j),
-            None => format!("pid {} on {}", self.pid, self.host),
-        }
-    }
+fn now_ms() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as u64)
 }
 
 /// What [`Sweep::run_task`] did.
@@ -105,127 +98,36 @@ pub enum TaskOutcome {
     Ran(f64),
     /// Was complete already; nothing done.
     Skipped,
-}
-
-fn now_ms() -> u64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.as_millis() as u64)
-}
-
-/// This host's name.
-pub fn hostname() -> String {
-    std::fs::read_to_string("/proc/sys/kernel/hostname")
-        .ok()
-        .map(|s| s.trim().to_string())
-        .filter(|s| !s.is_empty())
-        .or_else(|| std::env::var("HOSTNAME").ok())
-        .unwrap_or_else(|| "unknown".into())
-}
-
-/// The Slurm job this process runs in (`ARRAYJOB_TASK` for array tasks), if any.
-pub fn slurm_job() -> Option<String> {
-    match (
-        std::env::var("SLURM_ARRAY_JOB_ID"),
-        std::env::var("SLURM_ARRAY_TASK_ID"),
-    ) {
-        (Ok(a), Ok(t)) => Some(format!("{a}_{t}")),
-        _ => std::env::var("SLURM_JOB_ID").ok(),
-    }
-}
-
-/// Whether a process of this host lives (Linux: `/proc/PID`; elsewhere assumed alive).
-pub(crate) fn pid_alive(pid: u32) -> bool {
-    let proc = Path::new("/proc");
-    if !proc.join("self").exists() {
-        return true;
-    }
-    proc.join(pid.to_string()).exists()
-}
-
-/// Whether a lock's holder still runs: by pid on this host, by `squeue` for a Slurm job
-/// elsewhere, assumed alive otherwise.
-pub(crate) fn lock_live(l: &LockInfo) -> bool {
-    if l.host == hostname() {
-        return pid_alive(l.pid);
-    }
-    if let Some(j) = &l.slurm_job {
-        return match std::process::Command::new("squeue")
-            .args(["-h", "-j", j, "-o", "%T"])
-            .output()
-        {
-            Ok(o) => o.status.success() && !String::from_utf8_lossy(&o.stdout).trim().is_empty(),
-            Err(_) => true,
-        };
-    }
-    true
-}
-
-/// Removes the lock file when dropped.
-struct LockGuard(PathBuf);
-
-impl Drop for LockGuard {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.0);
-    }
+    /// Stopped by the caller's flag (a signal) before it completed: a pile task left its
+    /// checkpoint in this tmp directory, where the next attempt continues; a silo task (short,
+    /// no checkpoint) left nothing.
+    Stopped(Option<PathBuf>),
 }
 
 impl Sweep {
-    fn take_lock(&self, n: usize) -> Result<LockGuard, GmlgError> {
+    /// Take task `n`'s lock (`tasks/NNNN.lock`), held while it runs.
+    fn take_lock(&self, n: usize) -> Result<Lock, GmlgError> {
         let p = self.lock_path(n);
-        let info = LockInfo {
-            pid: std::process::id(),
-            host: hostname(),
-            slurm_job: slurm_job(),
-            started_unix_ms: now_ms(),
-        };
-        for _ in 0..2 {
-            match std::fs::OpenOptions::new()
-                .write(true)
-                .create_new(true)
-                .open(&p)
-            {
-                Ok(mut f) => {
-                    use std::io::Write;
-                    f.write_all(serde_json::to_string(&info).expect("lock").as_bytes())
-                        .map_err(|e| GmlgError::io(format!("writing {}", p.display()), e))?;
-                    return Ok(LockGuard(p));
-                }
-                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                    match super::read_json_opt::<LockInfo>(&p) {
-                        Some(l) if lock_live(&l) => {
-                            return Err(ErrorKind::Busy {
-                                task: n,
-                                holder: l.describe(),
-                                lock: p.clone(),
-                            }
-                            .into());
-                        }
-                        // A dead holder (or a lock being written this instant: then the
-                        // second attempt finds it complete and live).
-                        Some(_) => {
-                            let _ = std::fs::remove_file(&p);
-                        }
-                        None => std::thread::sleep(Duration::from_millis(50)),
-                    }
-                }
-                Err(e) => return Err(GmlgError::io(format!("creating {}", p.display()), e)),
+        Lock::take(&p).map_err(|r| match r {
+            Refused::Held(h) => ErrorKind::Busy {
+                task: n,
+                holder: h.map_or_else(|| "an unreadable lock".into(), |l| l.describe()),
+                lock: p.clone(),
             }
-        }
-        Err(ErrorKind::Busy {
-            task: n,
-            holder: "unreadable lock".into(),
-            lock: p,
-        }
-        .into())
+            .into(),
+            Refused::Io(e) => GmlgError::io(format!("creating {}", p.display()), e),
+        })
     }
 
-    /// Run task `n` into `tasks/NNNN/` unless it is complete. `on_grain` is called once per
-    /// measured (pile) or poured (silo) grain. A failure is recorded in `tasks/NNNN.failed.json`.
+    /// Run task `n` into `tasks/NNNN/` unless it is complete, continuing an interrupted
+    /// attempt's checkpoint if one is left. `on_grain` is called once per measured (pile) or
+    /// poured (silo) grain; `stop` set ends the task early ([`TaskOutcome::Stopped`]). A
+    /// failure is recorded in `tasks/NNNN.failed.json`.
     pub fn run_task(
         &self,
         n: usize,
         on_grain: &(dyn Fn() + Sync),
+        stop: &AtomicBool,
     ) -> Result<TaskOutcome, GmlgError> {
         self.check_index(n)?;
         match self.done_state(n) {
@@ -242,55 +144,63 @@ impl Sweep {
         if let Ok(Done::Yes) = self.done_state(n) {
             return Ok(TaskOutcome::Skipped);
         }
-        // We hold the lock: every other tmp dir of this task is a leftover.
         let prefix = format!("{n:04}.tmp-");
-        if let Ok(rd) = std::fs::read_dir(&tasks) {
-            for e in rd.flatten() {
-                if e.file_name().to_string_lossy().starts_with(&prefix) {
-                    let _ = std::fs::remove_dir_all(e.path());
-                }
-            }
-        }
         let tmp = tasks.join(format!("{prefix}{}", std::process::id()));
+        let resume = self.take_over(n, &tasks, &prefix, &tmp)?;
         let t0 = Instant::now();
-        let result = self.execute(n, &tmp, on_grain).and_then(|()| {
-            let secs = t0.elapsed().as_secs_f64();
-            let marker = DoneMarker {
-                sweep_id: self.header.sweep_id.clone(),
-                task: n,
-                task_hash: self.task_hash(n),
-                gmlg_version: crate::VERSION.into(),
-                host: hostname(),
-                pid: std::process::id(),
-                slurm_job: slurm_job(),
-                finished_unix_ms: now_ms(),
-                wall_seconds: secs,
-                files: file_sums(&tmp)?,
-            };
-            crate::io::write_atomic(
-                &tmp.join(DONE),
-                serde_json::to_string_pretty(&marker)
-                    .expect("marker")
-                    .as_bytes(),
-            )?;
-            let fin = self.task_dir(n);
-            if fin.exists() {
-                // Incomplete or damaged output of an earlier attempt.
-                std::fs::remove_dir_all(&fin)
-                    .map_err(|e| GmlgError::io(format!("removing {}", fin.display()), e))?;
-            }
-            std::fs::rename(&tmp, &fin).map_err(|e| {
-                GmlgError::io(
-                    format!("renaming {} to {}", tmp.display(), fin.display()),
-                    e,
-                )
-            })?;
-            Ok(secs)
-        });
+        let result = self
+            .execute(n, &tmp, on_grain, stop, resume)
+            .and_then(|complete| {
+                if !complete {
+                    return Ok(None);
+                }
+                let secs = t0.elapsed().as_secs_f64();
+                let marker = DoneMarker {
+                    sweep_id: self.header.sweep_id.clone(),
+                    task: n,
+                    task_hash: self.task_hash(n),
+                    gmlg_version: crate::VERSION.into(),
+                    host: hostname(),
+                    pid: std::process::id(),
+                    slurm_job: slurm_job(),
+                    finished_unix_ms: now_ms(),
+                    wall_seconds: secs,
+                    files: file_sums(&tmp)?,
+                };
+                crate::io::write_atomic(
+                    &tmp.join(DONE),
+                    serde_json::to_string_pretty(&marker)
+                        .expect("marker")
+                        .as_bytes(),
+                )?;
+                let fin = self.task_dir(n);
+                if fin.exists() {
+                    // Incomplete or damaged output of an earlier attempt.
+                    std::fs::remove_dir_all(&fin)
+                        .map_err(|e| GmlgError::io(format!("removing {}", fin.display()), e))?;
+                }
+                std::fs::rename(&tmp, &fin).map_err(|e| {
+                    GmlgError::io(
+                        format!("renaming {} to {}", tmp.display(), fin.display()),
+                        e,
+                    )
+                })?;
+                Ok(Some(secs))
+            });
         match result {
-            Ok(secs) => {
+            Ok(Some(secs)) => {
                 let _ = std::fs::remove_file(self.failed_path(n));
                 Ok(TaskOutcome::Ran(secs))
+            }
+            Ok(None) => {
+                if tmp
+                    .join(crate::experiments::checkpoint::CHECKPOINT)
+                    .is_file()
+                {
+                    return Ok(TaskOutcome::Stopped(Some(tmp)));
+                }
+                let _ = std::fs::remove_dir_all(&tmp);
+                Ok(TaskOutcome::Stopped(None))
             }
             Err(e) => {
                 let _ = std::fs::remove_dir_all(&tmp);
@@ -314,8 +224,58 @@ impl Sweep {
         }
     }
 
-    /// Run task `n` into the empty directory `out`.
-    fn execute(&self, n: usize, out: &Path, on_grain: &(dyn Fn() + Sync)) -> Result<(), GmlgError> {
+    /// With the task's lock held: the checkpoint of an interrupted attempt at task `n` (its tmp
+    /// directory renamed to `tmp`), if one is left and belongs to this task; every other tmp
+    /// directory of the task is a leftover and removed.
+    fn take_over(
+        &self,
+        n: usize,
+        tasks: &Path,
+        prefix: &str,
+        tmp: &Path,
+    ) -> Result<Option<Checkpoint>, GmlgError> {
+        let mut resume = None;
+        let Ok(rd) = std::fs::read_dir(tasks) else {
+            return Ok(None);
+        };
+        let task = &self.tasks[n];
+        for e in rd.flatten() {
+            if !e.file_name().to_string_lossy().starts_with(prefix) {
+                continue;
+            }
+            let ours = |c: &Checkpoint| {
+                Some(&c.cfg) == task.pile_config().as_ref() && c.params == task.params()
+            };
+            match read_checkpoint(&e.path()) {
+                Ok(c) if resume.is_none() && ours(&c) => {
+                    if e.path() != tmp {
+                        std::fs::rename(e.path(), tmp).map_err(|err| {
+                            GmlgError::io(
+                                format!("renaming {} to {}", e.path().display(), tmp.display()),
+                                err,
+                            )
+                        })?;
+                    }
+                    resume = Some(c);
+                }
+                _ => {
+                    let _ = std::fs::remove_dir_all(e.path());
+                }
+            }
+        }
+        Ok(resume)
+    }
+
+    /// Run task `n` into `out` (empty, or holding the checkpoint `resume` of an interrupted
+    /// attempt). Returns whether it completed (false: `stop` ended it).
+    fn execute(
+        &self,
+        n: usize,
+        out: &Path,
+        on_grain: &(dyn Fn() + Sync),
+        stop: &AtomicBool,
+        resume: Option<Checkpoint>,
+    ) -> Result<bool, GmlgError> {
         let task = &self.tasks[n];
         std::fs::create_dir_all(out)
             .map_err(|e| GmlgError::io(format!("creating {}", out.display()), e))?;
@@ -353,37 +313,50 @@ impl Sweep {
                     grains: t.grains,
                     warmup: t.warmup,
                     out: out.to_path_buf(),
-                    checkpoint_every: Duration::from_secs(1 << 40),
+                    checkpoint_every: CHECKPOINT_EVERY,
                     rules_dir,
                     threads: 1,
                 };
-                let stop = AtomicBool::new(false);
-                pool.install(|| {
+                let s = pool.install(|| {
                     let progress = |_d: u64, _t: u64, warming: bool| {
                         if !warming {
                             on_grain()
                         }
                     };
-                    run_pile(&opts, &rules, None, &stop, &progress)
+                    run_pile(&opts, &rules, resume, stop, &progress)
                 })?;
+                Ok(!s.interrupted)
             }
             Task::Silo(_) => {
                 let cfg = task.silo_config().expect("a silo");
                 let t0 = Instant::now();
-                let (w, samples) = pool.install(|| run_silo(&cfg, &rules, &|_| on_grain()))?;
+                let (w, samples) = pool.install(|| {
+                    run_silo_observed(
+                        &cfg,
+                        &rules,
+                        &|_| on_grain(),
+                        stop,
+                        &mut crate::record::observer::NoObserver,
+                    )
+                })?;
+                if stop.load(Ordering::Relaxed) {
+                    return Ok(false);
+                }
                 write_outputs(out, &cfg, &rules, &w, &samples, t0.elapsed().as_secs_f64())?;
+                Ok(true)
             }
         }
-        Ok(())
     }
 
     /// Run every unfinished task here, `jobs` at once (each on one thread). Tasks that run
-    /// elsewhere are left alone. Returns the failures (task, error) and how many ran.
+    /// elsewhere are left alone; `stop` set stops the running tasks (see [`Sweep::run_task`])
+    /// and starts no more. Returns the failures (task, error) and how many ran.
     pub fn run_local(
         &self,
         jobs: usize,
         on_grain: &(dyn Fn() + Sync),
         on_task: &(dyn Fn(usize, &Result<TaskOutcome, GmlgError>) + Sync),
+        stop: &AtomicBool,
     ) -> Result<LocalReport, GmlgError> {
         let states = self.status();
         self.check_foreign(&states)?;
@@ -402,10 +375,10 @@ impl Sweep {
         std::thread::scope(|sc| {
             for _ in 0..jobs.max(1).min(pending.len().max(1)) {
                 sc.spawn(|| {
-                    loop {
+                    while !stop.load(Ordering::Relaxed) {
                         let i = next.fetch_add(1, Ordering::Relaxed);
                         let Some(&n) = pending.get(i) else { break };
-                        let r = self.run_task(n, on_grain);
+                        let r = self.run_task(n, on_grain, stop);
                         on_task(n, &r);
                         results.lock().expect("results").push((n, r));
                     }
@@ -423,6 +396,7 @@ impl Sweep {
             match r {
                 Ok(TaskOutcome::Ran(_)) => rep.ran += 1,
                 Ok(TaskOutcome::Skipped) => rep.skipped += 1,
+                Ok(TaskOutcome::Stopped(left)) => rep.stopped.push((n, left)),
                 // Taken by another runner between the status and the lock: not a failure.
                 Err(e) if matches!(e.kind(), ErrorKind::Busy { .. }) => rep.running_elsewhere += 1,
                 Err(e) => rep.failed.push((n, e.to_string())),
@@ -447,9 +421,12 @@ pub struct LocalReport {
     pub skipped: usize,
     pub running_elsewhere: usize,
     pub failed: Vec<(usize, String)>,
+    /// Stopped by the flag before they completed, with the directory of a pile task's
+    /// checkpoint.
+    pub stopped: Vec<(usize, Option<PathBuf>)>,
 }
 
-/// Run task `n` of the sweep in `dir` (see [`Sweep::run_task`]).
+/// Run task `n` of the sweep in `dir` to completion (see [`Sweep::run_task`]).
 pub fn run_task(dir: &Path, n: usize) -> Result<TaskOutcome, GmlgError> {
-    Sweep::load(dir)?.run_task(n, &|| {})
+    Sweep::load(dir)?.run_task(n, &|| {}, &AtomicBool::new(false))
 }

@@ -161,7 +161,12 @@ pub fn run(
         let sw = sweep_of(&o.out, e)?;
         let all: Vec<usize> = (0..sw.tasks.len()).collect();
         progress.experiment(e.name, sw.grains_of(&all));
-        let rep = sw.run_local(o.jobs, &|| progress.grain(), &|_, _| {})?;
+        let rep = sw.run_local(
+            o.jobs,
+            &|| progress.grain(),
+            &|_, _| {},
+            &std::sync::atomic::AtomicBool::new(false),
+        )?;
         progress.experiment_done(e.name, &rep);
         for (n, m) in &rep.failed {
             failed.push(format!(
