@@ -629,3 +629,114 @@ fn a_sweep_task_stopped_by_sigterm_keeps_its_checkpoint_and_the_next_run_continu
     }
     assert!(task_checkpoint(&cut).is_none(), "nothing left behind");
 }
+
+/// `gmlg args` with files limited to `limit` bytes (RLIMIT_FSIZE, SIGXFSZ ignored): a write
+/// past it fails with EFBIG like one on a full disk fails with ENOSPC.
+fn gmlg_with_file_limit(args: &[&str], limit: u64) -> (i32, String) {
+    use std::os::unix::process::CommandExt;
+    let mut c = Command::new(env!("CARGO_BIN_EXE_gmlg"));
+    c.args(args);
+    // SAFETY: between fork and exec only async-signal-safe calls (setrlimit, signal).
+    unsafe {
+        c.pre_exec(move || {
+            let l = libc::rlimit {
+                rlim_cur: limit,
+                rlim_max: limit,
+            };
+            libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+            if libc::setrlimit(libc::RLIMIT_FSIZE, &l) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    let o = c.output().unwrap();
+    (
+        o.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn a_full_disk_fails_the_run_naming_the_write_leaves_no_partial_file_and_resume_completes_it() {
+    let d = scratch("full-disk");
+    let args = |out: &Path| -> Vec<String> {
+        [
+            "pile", "--size", "16", "--grains", "150", "--warmup", "0", "--seed", "3", "--quiet",
+            "--out",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .chain([out.to_str().unwrap().to_string()])
+        .collect()
+    };
+    let want = d.join("reference");
+    let a = args(&want);
+    let (c, _, err) = gmlg(&a.iter().map(|s| s.as_str()).collect::<Vec<_>>());
+    assert_eq!(c, 0, "{err}");
+    let png = std::fs::metadata(want.join("pile.png")).unwrap().len();
+    let csv = std::fs::metadata(want.join("grains.csv")).unwrap().len();
+    let mut failed_at = std::collections::BTreeSet::new();
+    // Limits that cut the first checkpoint, the final pile.png (the checkpoints and grains.csv
+    // of this run fit in 4 KiB, its picture does not) and grains.csv.
+    assert!(csv < png && png > 4096, "csv {csv}, png {png}: pick other limits");
+    for limit in [1024, 4096, csv - 1] {
+        let out = d.join(format!("limit-{limit}"));
+        let a = args(&out);
+        let (c, err) =
+            gmlg_with_file_limit(&a.iter().map(|s| s.as_str()).collect::<Vec<_>>(), limit);
+        assert_eq!(c, 1, "limit {limit}: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
+        assert!(err.starts_with("error: writing "), "{err}");
+        assert!(err.contains("File too large"), "the OS's reason: {err}");
+        failed_at.insert(
+            err.split_whitespace()
+                .nth(2)
+                .unwrap()
+                .rsplit('/')
+                .next()
+                .unwrap()
+                .to_string(),
+        );
+        // Nothing half-written: no temporary file, a PNG only if complete, run.json (the
+        // completion record) only if everything else was written.
+        for e in std::fs::read_dir(&out).unwrap().flatten() {
+            let name = e.file_name().to_string_lossy().to_string();
+            assert!(!name.ends_with(".tmp"), "limit {limit}: left {name}");
+        }
+        if let Ok(b) = std::fs::read(out.join("pile.png")) {
+            assert!(
+                b.ends_with(&[0xAE, 0x42, 0x60, 0x82]),
+                "limit {limit}: a cut PNG"
+            );
+        }
+        assert!(
+            !out.join("run.json").exists(),
+            "limit {limit}: run.json of a failed run"
+        );
+        // Space again: the run continues from its last checkpoint (or, failed before its
+        // first, runs again) to the uninterrupted result, as the message says.
+        let (c, _, err) = if out.join("checkpoint.json").exists() {
+            assert!(
+                err.contains("checkpoint is kept") && err.contains("--resume"),
+                "{err}"
+            );
+            gmlg(&["pile", "--resume", out.to_str().unwrap(), "--quiet"])
+        } else {
+            assert!(err.contains("run it again with --force"), "{err}");
+            let mut a = args(&out);
+            a.push("--force".into());
+            gmlg(&a.iter().map(|s| s.as_str()).collect::<Vec<_>>())
+        };
+        assert_eq!(c, 0, "limit {limit}: {err}");
+        assert!(
+            grains(&out) == grains(&want),
+            "limit {limit}: resumed grains.csv differs"
+        );
+        assert!(out.join("pile.png").exists() && out.join("run.json").exists());
+    }
+    assert!(
+        failed_at.len() >= 2,
+        "the limits cut different files: {failed_at:?}"
+    );
+}

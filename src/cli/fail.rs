@@ -122,13 +122,16 @@ pub fn render(e: &GmlgError, flags: &Flags) -> String {
 
 /// A library error in a command's terms, as an error of the command (for `map_err`).
 pub fn flagged(flags: &'static Flags) -> impl Fn(GmlgError) -> anyhow::Error {
-    move |e| {
-        Failure {
-            msg: render(&e, flags),
-            code: exit_code(&e),
-        }
-        .into()
+    move |e| with_hint(&e, flags, "")
+}
+
+/// A library error in a command's terms, followed by what to do about it.
+pub fn with_hint(e: &GmlgError, flags: &Flags, hint: &str) -> anyhow::Error {
+    Failure {
+        msg: render(e, flags) + hint,
+        code: exit_code(e),
     }
+    .into()
 }
 
 /// 2 for bad input, 1 for a failed run; a rule set that does not compile is 1 (the run could

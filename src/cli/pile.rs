@@ -2,12 +2,12 @@
 //! checkpoints and `--resume`.
 
 use super::args::{ParamArgs, RulesArg, at_least_one, threads};
-use super::fail::{DEFAULT, Flags, flagged};
+use super::fail::{DEFAULT, Flags, flagged, with_hint};
 use super::record::{RecordArgs, finish};
 use super::{bar, pool};
 use anyhow::Result;
 use clap::Args;
-use gmlg::experiments::checkpoint::{Checkpoint, read_checkpoint};
+use gmlg::experiments::checkpoint::{CHECKPOINT, Checkpoint, read_checkpoint};
 use gmlg::experiments::driver::{OPTIONS, OUTPUTS, RunOptions, run_pile, run_pile_observed};
 use gmlg::experiments::pile::{Pile, PileConfig};
 use gmlg::experiments::warmup::AUTO_CRITERION;
@@ -197,7 +197,18 @@ pub fn run(a: PileArgs) -> Result<ExitCode> {
     if let Some(b) = meas.lock().expect("bar").as_ref() {
         b.finish();
     }
-    let summary = summary.map_err(flagged(&PILE))?;
+    let summary = summary.map_err(|e| {
+        // What a failed run (a full disk, a write error) leaves, and how to continue.
+        let hint = if opts.out.join(CHECKPOINT).is_file() {
+            format!(
+                "; its last checkpoint is kept: fix the cause, then `gmlg pile --resume {}`",
+                opts.out.display()
+            )
+        } else {
+            "; no checkpoint was written: fix the cause, then run it again with --force".into()
+        };
+        with_hint(&e, &PILE, &hint)
+    })?;
     if summary.interrupted {
         let sig = super::signals::caught().unwrap_or(libc::SIGINT);
         eprintln!(

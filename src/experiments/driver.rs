@@ -229,9 +229,10 @@ pub fn run_pile_observed(
         session,
         interrupted,
     );
-    summary.write(&opts.out.join(RUN))?;
+    // run.json last: a run that has one is complete (or marked interrupted).
     let img = crate::record::render::render(&pile.world, 8);
     crate::record::render::write_png(&img, &opts.out.join(PICTURE))?;
+    summary.write(&opts.out.join(RUN))?;
     if !interrupted {
         let _ = std::fs::remove_file(&ckpt_path);
     }
@@ -438,9 +439,12 @@ impl GrainsOut {
     fn push(&mut self, rec: &GrainRecord) -> Result<(), GmlgError> {
         self.write(&format!("{}\n", rec.row(Columns::Motion)))
     }
+    /// Flush and sync: the bytes a checkpoint is about to cover are on disk (a full disk or a
+    /// failed write is an error here).
     fn flush(&mut self) -> Result<(), GmlgError> {
         self.csv
             .flush()
+            .and_then(|()| self.csv.get_ref().sync_data())
             .map_err(|e| GmlgError::io(format!("writing {}", self.path.display()), e))
     }
 }

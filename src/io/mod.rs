@@ -73,12 +73,20 @@ pub fn json_sorted<T: serde::Serialize>(v: &T) -> String {
     serde_json::to_string_pretty(&v).expect("a JSON value serializes")
 }
 
-/// Write a file atomically: a temporary name in the same directory, then rename.
+/// Write a file atomically: a temporary name in the same directory, synced (a full disk or a
+/// failed close is an error here, not a short file later), then renamed into place. On an
+/// error the temporary file is removed and `path` is left as it was.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), GmlgError> {
+    use std::io::Write;
     let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, bytes)
-        .map_err(|e| GmlgError::io(format!("writing {}", tmp.display()), e))?;
+    let written = std::fs::File::create(&tmp)
+        .and_then(|mut f| f.write_all(bytes).and_then(|()| f.sync_all()));
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(GmlgError::io(format!("writing {}", path.display()), e));
+    }
     std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
         GmlgError::io(
             format!("renaming {} to {}", tmp.display(), path.display()),
             e,

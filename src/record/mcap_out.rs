@@ -276,7 +276,10 @@ impl Sink for McapSink {
             w.finish().map_err(|e| err(&self.path, e))?;
             let mut inner = w.into_inner();
             use std::io::Write as _;
-            inner.flush().map_err(|e| err(&self.path, e))?;
+            inner
+                .flush()
+                .and_then(|()| inner.get_ref().sync_all())
+                .map_err(|e| err(&self.path, e))?;
         }
         let size = std::fs::metadata(&self.path).map(|m| m.len()).unwrap_or(0);
         Ok(format!(

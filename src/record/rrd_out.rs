@@ -184,6 +184,10 @@ impl Sink for RrdSink {
         if let Some(r) = self.rec.take() {
             r.flush_blocking().map_err(|e| err(&self.path, e))?;
             drop(r);
+            // What the sink's writes left unreported (a full disk) surfaces here.
+            std::fs::File::open(&self.path)
+                .and_then(|f| f.sync_all())
+                .map_err(|e| GmlgError::io(format!("writing {}", self.path.display()), e))?;
         }
         let size = std::fs::metadata(&self.path).map(|m| m.len()).unwrap_or(0);
         Ok(format!(
