@@ -679,7 +679,10 @@ fn a_full_disk_fails_the_run_naming_the_write_leaves_no_partial_file_and_resume_
     let mut failed_at = std::collections::BTreeSet::new();
     // Limits that cut the first checkpoint, the final pile.png (the checkpoints and grains.csv
     // of this run fit in 4 KiB, its picture does not) and grains.csv.
-    assert!(csv < png && png > 4096, "csv {csv}, png {png}: pick other limits");
+    assert!(
+        csv < png && png > 4096,
+        "csv {csv}, png {png}: pick other limits"
+    );
     for limit in [1024, 4096, csv - 1] {
         let out = d.join(format!("limit-{limit}"));
         let a = args(&out);

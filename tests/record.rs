@@ -417,9 +417,9 @@ fn damaged_and_foreign_files_give_clear_errors_never_panics() {
             ..
         }
     ));
-    // The command line says what to do about it.
+    // The command line says what to do about it (a damaged file is bad input: exit code 2).
     let (c, _, err) = common::gmlg(&["replay", cut.to_str().unwrap()]);
-    assert_eq!(c, 1);
+    assert_eq!(c, 2);
     assert!(err.contains("--allow-truncated"), "{err}");
     let part = read(&cut, true).unwrap();
     assert!(part.truncated.is_some());
@@ -759,9 +759,9 @@ fn cli_records_a_pile_and_replays_converts_and_renders_it() {
         assert!(out.contains("open with `rerun"), "{out}");
         assert!(std::fs::metadata(&rrd).unwrap().len() > 1000);
     }
-    // Bad input: one-line errors, exit codes 1 (unreadable file) and 2 (usage).
+    // Bad input (an unreadable file, a bad usage): one-line errors, exit code 2.
     let (c, _, err) = gmlg(&["replay", &s(&d.join("run/grains.csv"))]);
-    assert_eq!(c, 1);
+    assert_eq!(c, 2);
     assert!(err.contains("not an MCAP file"), "{err}");
     let (c, _, err) = gmlg(&["gas", "--steps", "3", "--record", &s(&d.join("x.txt"))]);
     assert_eq!(c, 2);
@@ -903,4 +903,117 @@ fn metrics_agree_with_the_world_totals() {
         assert_eq!(m.hash, format!("{:016x}", w.state_hash()));
         assert!(m.mass > 0 && m.potential > 0 && m.kinetic > 0);
     }
+}
+
+/// A recording holding `meta` and the given state messages (a valid MCAP container).
+fn write_recording(path: &Path, meta: &serde_json::Value, states: &[Vec<u8>], finish: bool) {
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(
+        std::fs::File::create(path).unwrap(),
+    ))
+    .unwrap();
+    let mut md = BTreeMap::new();
+    md.insert("json".into(), meta.to_string());
+    w.write_metadata(&mcap::records::Metadata {
+        name: "gmlg".into(),
+        metadata: md,
+    })
+    .unwrap();
+    let ch = w
+        .add_channel(0, TOPIC_STATE, "json", &BTreeMap::new())
+        .unwrap();
+    for (k, s) in states.iter().enumerate() {
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: ch,
+                sequence: k as u32,
+                log_time: k as u64,
+                publish_time: k as u64,
+            },
+            s,
+        )
+        .unwrap();
+    }
+    if finish {
+        w.finish().unwrap();
+    } else {
+        w.flush().unwrap();
+        std::mem::forget(w);
+    }
+}
+
+#[test]
+fn metadata_that_no_run_could_have_written_is_refused_naming_the_field() {
+    let d = tmp("bad-meta");
+    let m = record_pile(&d, "good.mcap", Selection::default(), 6);
+    let rec = read(&m.path, false).unwrap();
+    let states: Vec<Vec<u8>> = rec
+        .states
+        .iter()
+        .map(|(s, _)| serde_json::to_vec(s).unwrap())
+        .collect();
+    let meta = serde_json::to_value(&rec.meta).unwrap();
+    // The unedited metadata reads back.
+    let same = d.join("same.mcap");
+    write_recording(&same, &meta, &states, true);
+    assert_eq!(read(&same, false).unwrap().states.len(), states.len());
+    let edits: &[(&str, serde_json::Value, &str)] = &[
+        (
+            "experiment",
+            "gas!".into(),
+            r#"experiment "gas!" is not one of gas, pile, silo"#,
+        ),
+        (
+            "params",
+            serde_json::json!({"p_k": 0.5, "p_mu": 1.5, "p_g": 0.15}),
+            "p_mu",
+        ),
+        (
+            "params",
+            serde_json::json!({"p_k": -0.1, "p_mu": 0.5, "p_g": 0.15}),
+            "p_k",
+        ),
+        ("width", 1.into(), "at least 2"),
+        ("height", (1u64 << 31).into(), "the limit is"),
+        ("rules_hash", "xyz".into(), "16 hex digits"),
+        (
+            "selection",
+            serde_json::json!({"grains": null, "min_lifetime": null, "every": 0}),
+            "every 0 updates",
+        ),
+        (
+            "selection",
+            serde_json::json!({"grains": [5, 5], "min_lifetime": null, "every": 1}),
+            "grain range 5..5 is empty",
+        ),
+    ];
+    for (field, value, says) in edits {
+        let mut m = meta.clone();
+        m[*field] = value.clone();
+        let p = d.join("edited.mcap");
+        write_recording(&p, &m, &states, true);
+        let e = expect_err(&p, false);
+        assert!(
+            e.contains("gmlg metadata record") && e.contains(says),
+            "{field}: {e}"
+        );
+        let (c, out, err) = common::gmlg(&["replay", p.to_str().unwrap(), "--info"]);
+        assert_eq!(c, 2, "{field}: {err}");
+        assert!(out.is_empty() && err.contains(says), "{field}: {err}");
+    }
+    // Cut before its first state frame: nothing to replay, even with --allow-truncated.
+    let p = d.join("no-frame.mcap");
+    write_recording(&p, &meta, &[], false);
+    let e = expect_err(&p, true);
+    assert!(e.contains("nothing to replay"), "{e}");
+    let frames = d.join("no-frame-pngs");
+    let (c, _, err) = common::gmlg(&[
+        "replay",
+        p.to_str().unwrap(),
+        "--allow-truncated",
+        "--png",
+        frames.to_str().unwrap(),
+    ]);
+    assert_eq!(c, 2, "{err}");
+    assert!(err.contains("nothing to replay"), "{err}");
+    assert!(!frames.exists(), "nothing written");
 }

@@ -2,7 +2,7 @@
 //! recorded state hash), PNG frames and conversion to Rerun.
 
 use super::args::{at_least_one, png_scale};
-use super::fail::{DEFAULT, Failure, render, usage};
+use super::fail::{DEFAULT, Failure, flagged, render, usage};
 use anyhow::{Context, Result};
 use clap::Args;
 use gmlg::GmlgError;
@@ -13,7 +13,8 @@ use gmlg::record::replay::{ReplayOptions, read, replay};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-/// A recording that cannot be read or replayed ends the command with exit code 1.
+/// A replay that fails (a re-simulated state disagrees, the rules cannot replay it) ends the
+/// command with exit code 1; a file that cannot be read is bad input (2, as `flagged` says).
 fn failed(e: GmlgError) -> anyhow::Error {
     Failure {
         msg: render(&e, &DEFAULT),
@@ -75,7 +76,7 @@ pub struct ReplayArgs {
 }
 
 pub fn run(a: ReplayArgs) -> Result<ExitCode> {
-    let rec = read(&a.file, a.allow_truncated).map_err(failed)?;
+    let rec = read(&a.file, a.allow_truncated).map_err(flagged(&DEFAULT))?;
     print!("{}", rec.summary());
     if a.info {
         return Ok(ExitCode::SUCCESS);

@@ -166,8 +166,9 @@ impl World {
         }
     }
 
-    /// An empty lattice with no geometry.
-    pub fn new(width: usize, height: usize, periodic: bool) -> Result<World, GmlgError> {
+    /// Check a lattice's dimensions (what [`World::new`] accepts): both sides at least 2, at
+    /// most [`MAX_NODES`] nodes, an even width if periodic. Returns the number of nodes.
+    pub fn check_dims(width: usize, height: usize, periodic: bool) -> Result<usize, GmlgError> {
         let dims = format!("{width}×{height}");
         if width < 2 || height < 2 {
             return Err(GmlgError::setting(
@@ -197,6 +198,12 @@ impl World {
                 "a periodic lattice needs an even width",
             ));
         }
+        Ok(n)
+    }
+
+    /// An empty lattice with no geometry.
+    pub fn new(width: usize, height: usize, periodic: bool) -> Result<World, GmlgError> {
+        let n = World::check_dims(width, height, periodic)?;
         Ok(World {
             width,
             height,

@@ -360,7 +360,39 @@ pub struct Meta {
     pub command: Vec<String>,
 }
 
+/// The experiments a recording can be of.
+pub const EXPERIMENTS: [&str; 3] = ["gas", "pile", "silo"];
+
 impl Meta {
+    /// What is wrong with metadata read from a file, if anything: the experiment, the
+    /// parameters, the lattice and the frame interval, checked as a run checks them.
+    pub fn validate(&self) -> Result<(), String> {
+        if !EXPERIMENTS.contains(&self.experiment.as_str()) {
+            return Err(format!(
+                "experiment {:?} is not one of {}",
+                self.experiment,
+                EXPERIMENTS.join(", ")
+            ));
+        }
+        self.params.validate().map_err(|e| e.to_string())?;
+        World::check_dims(self.width, self.height, self.periodic).map_err(|e| e.to_string())?;
+        if self.selection.every == 0 {
+            return Err("a state frame every 0 updates".into());
+        }
+        if let Some((a, b)) = self.selection.grains
+            && a >= b
+        {
+            return Err(format!("the grain range {a}..{b} is empty"));
+        }
+        if self.rules_hash.len() != 16 || !self.rules_hash.bytes().all(|c| c.is_ascii_hexdigit()) {
+            return Err(format!(
+                "rules hash {:?} is not 16 hex digits",
+                self.rules_hash
+            ));
+        }
+        Ok(())
+    }
+
     pub fn new(
         experiment: &str,
         rules: &Rules,

@@ -102,6 +102,8 @@ pub fn read(path: &Path, allow_truncated: bool) -> Result<Recording, GmlgError> 
                         ),
                     ));
                 }
+                mt.validate()
+                    .map_err(|why| bad(path, format!("the gmlg metadata record: {why}")))?;
                 meta = Some(mt);
             }
             Record::Channel(c) => {
@@ -165,6 +167,14 @@ pub fn read(path: &Path, allow_truncated: bool) -> Result<Recording, GmlgError> 
             ),
         )
     })?;
+    if let Some(t) = &truncated
+        && states.is_empty()
+    {
+        return Err(bad(
+            path,
+            format!("{t}, before its first complete state frame: nothing to replay"),
+        ));
+    }
     for (s, _) in &states {
         if (s.width, s.height) != (meta.width, meta.height) {
             return Err(bad(
