@@ -138,6 +138,8 @@ pub enum Setting {
     RecordGrains,
     RecordEvery,
     RecordScale,
+    /// Pixels per node spacing of PNG frames.
+    PngScale,
 }
 
 impl Setting {
@@ -168,6 +170,7 @@ impl Setting {
             Setting::RecordGrains => "recorded grains",
             Setting::RecordEvery => "frame interval",
             Setting::RecordScale => "image scale",
+            Setting::PngScale => "PNG frame scale",
         }
     }
 }

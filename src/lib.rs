@@ -15,6 +15,7 @@ pub mod engine;
 pub mod error;
 pub mod experiments;
 pub mod io;
+pub mod memory;
 pub mod record;
 pub mod ruleset;
 pub mod studies;

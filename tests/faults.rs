@@ -630,9 +630,13 @@ fn a_sweep_task_stopped_by_sigterm_keeps_its_checkpoint_and_the_next_run_continu
     assert!(task_checkpoint(&cut).is_none(), "nothing left behind");
 }
 
-/// `gmlg args` with files limited to `limit` bytes (RLIMIT_FSIZE, SIGXFSZ ignored): a write
-/// past it fails with EFBIG like one on a full disk fails with ENOSPC.
-fn gmlg_with_file_limit(args: &[&str], limit: u64) -> (i32, String) {
+/// `gmlg args` under the resource limit `resource` = `limit` (SIGXFSZ ignored, so that a
+/// write past RLIMIT_FSIZE fails with EFBIG like one on a full disk fails with ENOSPC).
+fn gmlg_with_limit(
+    args: &[&str],
+    resource: libc::__rlimit_resource_t,
+    limit: u64,
+) -> (i32, String, String) {
     use std::os::unix::process::CommandExt;
     let mut c = Command::new(env!("CARGO_BIN_EXE_gmlg"));
     c.args(args);
@@ -644,7 +648,7 @@ fn gmlg_with_file_limit(args: &[&str], limit: u64) -> (i32, String) {
                 rlim_max: limit,
             };
             libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
-            if libc::setrlimit(libc::RLIMIT_FSIZE, &l) != 0 {
+            if libc::setrlimit(resource, &l) != 0 {
                 return Err(std::io::Error::last_os_error());
             }
             Ok(())
@@ -653,8 +657,14 @@ fn gmlg_with_file_limit(args: &[&str], limit: u64) -> (i32, String) {
     let o = c.output().unwrap();
     (
         o.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&o.stdout).into_owned(),
         String::from_utf8_lossy(&o.stderr).into_owned(),
     )
+}
+
+fn gmlg_with_file_limit(args: &[&str], limit: u64) -> (i32, String) {
+    let (c, _, err) = gmlg_with_limit(args, libc::RLIMIT_FSIZE, limit);
+    (c, err)
 }
 
 #[test]
@@ -741,5 +751,88 @@ fn a_full_disk_fails_the_run_naming_the_write_leaves_no_partial_file_and_resume_
     assert!(
         failed_at.len() >= 2,
         "the limits cut different files: {failed_at:?}"
+    );
+}
+
+#[test]
+fn work_that_would_not_fit_in_memory_is_refused_before_it_starts_with_the_estimate() {
+    let d = scratch("memory");
+    let p = |name: &str| d.join(name).to_str().unwrap().to_string();
+    let (rec, pngs, out) = (p("r.mcap"), p("pngs"), p("run"));
+    let (c, _, err) = gmlg(&[
+        "gas", "--width", "512", "--height", "512", "--steps", "2", "--record", &rec,
+    ]);
+    assert_eq!(c, 0, "{err}");
+    // 1 GiB of address space (ulimit -v): what the process may still allocate.
+    let gib = 1u64 << 30;
+    let cases: &[(&[&str], &str)] = &[
+        (
+            &[
+                "gas", "--width", "16384", "--height", "16384", "--steps", "1",
+            ],
+            "--width/--height 16384×16384: the lattice needs about 1.8 GiB but",
+        ),
+        (
+            &["silo", "--width", "6000", "--grains", "1", "--out", &out],
+            "--width 6000: the 6002×9014 box needs about",
+        ),
+        (
+            &[
+                "gas",
+                "--width",
+                "512",
+                "--height",
+                "512",
+                "--png",
+                &pngs,
+                "--png-scale",
+                "64",
+            ],
+            "--png-scale 64: a 512×512 lattice's pictures would be 28387×32800 pixels: drawing one needs about 5.2 GiB",
+        ),
+        (
+            &[
+                "gas",
+                "--width",
+                "512",
+                "--height",
+                "512",
+                "--record",
+                &p("x.mcap"),
+                "--record-scale",
+                "64",
+            ],
+            "--record-scale 64: a 512×512 lattice's pictures",
+        ),
+        (
+            &["replay", &rec, "--png", &pngs, "--png-scale", "64"],
+            "--png-scale 64",
+        ),
+    ];
+    for (args, says) in cases {
+        let (c, _, err) = gmlg_with_limit(args, libc::RLIMIT_AS, gib);
+        assert_eq!(c, 2, "{args:?}: {err}");
+        assert!(err.contains(says), "{args:?}: {err}");
+        assert!(
+            err.contains("available (the address-space limit (ulimit -v))"),
+            "{err}"
+        );
+        assert!(
+            !Path::new(&out).exists() && !Path::new(&pngs).exists(),
+            "{args:?}: wrote"
+        );
+    }
+    // What fits still runs under the same limit.
+    let (c, _, err) = gmlg_with_limit(
+        &[
+            "gas", "--width", "512", "--height", "512", "--steps", "2", "--png", &pngs,
+        ],
+        libc::RLIMIT_AS,
+        gib,
+    );
+    assert_eq!(c, 0, "{err}");
+    assert!(
+        std::fs::read_dir(&pngs).unwrap().count() > 0,
+        "frames written"
     );
 }

@@ -63,6 +63,7 @@ pub const DEFAULT: Flags = Flags {
         (Setting::RecordGrains, "--record-grains"),
         (Setting::RecordEvery, "--record-every"),
         (Setting::RecordScale, "--record-scale"),
+        (Setting::PngScale, "--png-scale"),
     ],
     exists: "use --force to overwrite",
 };

@@ -5,7 +5,8 @@ use super::args::{at_least_one, png_scale, record_scale};
 use super::fail::{DEFAULT, flagged, usage};
 use anyhow::{Context, Result};
 use clap::Args;
-use gmlg::record::render::RenderOptions;
+use gmlg::error::Setting;
+use gmlg::record::render::{RenderOptions, check_image};
 use gmlg::record::{Meta, Recorder, Selection, Sink};
 use gmlg::{Rules, World};
 use std::path::{Path, PathBuf};
@@ -162,9 +163,13 @@ impl RecordArgs {
         );
         let mut sinks: Vec<Box<dyn Sink>> = Vec::new();
         if let Some(p) = &self.record {
+            check_image(Setting::RecordScale, w.width, w.height, self.record_scale)
+                .map_err(flagged(&DEFAULT))?;
             sinks.push(open_sink(p, &meta, self.record_every, self.record_scale)?);
         }
         if let Some(d) = &self.png {
+            check_image(Setting::PngScale, w.width, w.height, self.png_scale)
+                .map_err(flagged(&DEFAULT))?;
             sinks.push(Box::new(gmlg::record::png_out::PngSink::create(
                 d,
                 self.png_every,

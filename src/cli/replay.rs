@@ -7,11 +7,15 @@ use anyhow::{Context, Result};
 use clap::Args;
 use gmlg::GmlgError;
 use gmlg::Rules;
+use gmlg::error::Setting;
 use gmlg::record::Sink;
-use gmlg::record::render::RenderOptions;
+use gmlg::record::render::{RenderOptions, check_image};
 use gmlg::record::replay::{ReplayOptions, read, replay};
 use std::path::PathBuf;
 use std::process::ExitCode;
+
+/// Pixels per node spacing of the images in a `--to` Rerun file.
+const RRD_SCALE: u32 = 4;
 
 /// A replay that fails (a re-simulated state disagrees, the rules cannot replay it) ends the
 /// command with exit code 1; a file that cannot be read is bad input (2, as `flagged` says).
@@ -91,6 +95,13 @@ pub fn run(a: ReplayArgs) -> Result<ExitCode> {
     let rules = Rules::load(rules_dir.as_deref(), rec.meta.params)
         .with_context(|| "loading the rules for the replay".to_string())?;
     let mut sinks: Vec<Box<dyn Sink>> = Vec::new();
+    let (w, h) = (rec.meta.width, rec.meta.height);
+    if a.png.is_some() {
+        check_image(Setting::PngScale, w, h, a.png_scale).map_err(flagged(&DEFAULT))?;
+    }
+    if a.to.is_some() {
+        check_image(Setting::RecordScale, w, h, RRD_SCALE).map_err(flagged(&DEFAULT))?;
+    }
     if let Some(d) = &a.png {
         sinks.push(Box::new(gmlg::record::png_out::PngSink::create(
             d,
@@ -113,7 +124,7 @@ pub fn run(a: ReplayArgs) -> Result<ExitCode> {
             t,
             a.every.unwrap_or(rec.meta.selection.every).max(1),
             RenderOptions {
-                scale: 4,
+                scale: RRD_SCALE,
                 arrows: false,
             },
         )?));

@@ -19,12 +19,13 @@ pub const MAX_NODES: usize = 1 << 30;
 pub const BYTES_PER_NODE: f64 = 7.0;
 
 /// Refuse an experiment box too large for memory before any work, saying how much it would
-/// need: `setting` = `value` asks for a `width` × `height` box.
+/// need: `setting` = `value` asks for a `width` × `height` box, whose run also draws a picture
+/// of `picture_bytes`.
 pub fn check_box_memory(
     setting: Setting,
     value: impl std::fmt::Display,
-    width: usize,
-    height: usize,
+    (width, height): (usize, usize),
+    picture_bytes: u64,
 ) -> Result<(), GmlgError> {
     let nodes = width as f64 * height as f64;
     if nodes > 2e8 {
@@ -37,7 +38,9 @@ pub fn check_box_memory(
             ),
         ));
     }
-    Ok(())
+    crate::memory::fits((nodes * BYTES_PER_NODE) as u64 + picture_bytes).map_err(|why| {
+        GmlgError::setting(setting, value, format!("the {width}×{height} box {why}"))
+    })
 }
 
 /// The hash of [`World::state_hash`] from the parts of a state.
@@ -204,6 +207,13 @@ impl World {
     /// An empty lattice with no geometry.
     pub fn new(width: usize, height: usize, periodic: bool) -> Result<World, GmlgError> {
         let n = World::check_dims(width, height, periodic)?;
+        crate::memory::fits((n as f64 * BYTES_PER_NODE) as u64).map_err(|why| {
+            GmlgError::setting(
+                Setting::Lattice,
+                format!("{width}×{height}"),
+                format!("the lattice {why}"),
+            )
+        })?;
         Ok(World {
             width,
             height,

@@ -230,7 +230,10 @@ pub fn run_pile_observed(
         interrupted,
     );
     // run.json last: a run that has one is complete (or marked interrupted).
-    let img = crate::record::render::render(&pile.world, 8);
+    let img = crate::record::render::render(
+        &pile.world,
+        crate::record::render::picture_scale(pile.world.width, pile.world.height),
+    );
     crate::record::render::write_png(&img, &opts.out.join(PICTURE))?;
     summary.write(&opts.out.join(RUN))?;
     if !interrupted {

@@ -54,11 +54,12 @@ impl PileConfig {
                 "the half-pile needs at least 4 support columns",
             ));
         }
+        let (w, h) = (self.width(), self.height());
         crate::engine::world::check_box_memory(
             Setting::Size,
             self.size,
-            self.width(),
-            self.height(),
+            (w, h),
+            crate::record::render::image_bytes(w, h, crate::record::render::picture_scale(w, h)),
         )?;
         if self.max_updates_per_grain == 0 {
             return Err(GmlgError::setting(

@@ -8,6 +8,7 @@ use crate::engine::{Stepper, World};
 use crate::error::{GmlgError, Setting};
 use crate::io::silo::{AngleFile, Angles, SlopeSample, slope_text};
 use crate::record::observer::{NoObserver, Observer};
+use crate::record::render::{image_bytes, picture_scale};
 use crate::ruleset::lattice::NodeState;
 
 /// The files of a silo run directory.
@@ -68,13 +69,11 @@ impl SiloConfig {
             extra_rows: 0,
             ..self.clone()
         };
-        check_box_memory(Setting::Width, self.width, self.width + 2, bare.height())?;
-        check_box_memory(
-            Setting::ExtraRows,
-            self.extra_rows,
-            self.width + 2,
-            self.height(),
-        )?;
+        let picture = |w, h| image_bytes(w, h, picture_scale(w, h));
+        let (w, h) = (self.width + 2, bare.height());
+        check_box_memory(Setting::Width, self.width, (w, h), picture(w, h))?;
+        let h = self.height();
+        check_box_memory(Setting::ExtraRows, self.extra_rows, (w, h), picture(w, h))?;
         if self.interval == 0 {
             return Err(GmlgError::setting(
                 Setting::Interval,
@@ -240,7 +239,10 @@ pub fn write_outputs(
         angles: ang.clone(),
     }
     .write(&dir.join(ANGLE))?;
-    let img = crate::record::render::render(world, 8);
+    let img = crate::record::render::render(
+        world,
+        crate::record::render::picture_scale(world.width, world.height),
+    );
     crate::record::render::write_png(&img, &dir.join(PICTURE))?;
     Ok(ang)
 }

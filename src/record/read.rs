@@ -42,8 +42,24 @@ fn missing_end(bytes: &[u8], saw_footer: bool) -> Option<&'static str> {
 /// Read and validate a recording. A file cut short (a run killed without warning) is an
 /// error unless `allow_truncated`, which keeps every complete record before the cut.
 pub fn read(path: &Path, allow_truncated: bool) -> Result<Recording, GmlgError> {
-    let bytes =
-        std::fs::read(path).map_err(|e| GmlgError::io(format!("reading {}", path.display()), e))?;
+    let io = |e| GmlgError::io(format!("reading {}", path.display()), e);
+    let len = std::fs::metadata(path).map_err(io)?.len();
+    // The file is read whole and its frames are kept decoded: both must fit in memory.
+    let fits = |decoded: u64| {
+        crate::memory::fits(len + decoded).map_err(|why| {
+            bad(
+                path,
+                format!(
+                    "replaying it (the file and {} of frames decoded so far) {why}; record fewer grains or frames (--record-grains, --record-every)",
+                    crate::memory::human(decoded)
+                ),
+            )
+        })
+    };
+    fits(0)?;
+    let mut decoded = 0u64;
+    let mut checked = 0u64;
+    let bytes = std::fs::read(path).map_err(io)?;
     if bytes.len() < 8 || &bytes[..8] != mcap::MAGIC {
         return Err(bad(
             path,
@@ -132,6 +148,12 @@ pub fn read(path: &Path, allow_truncated: bool) -> Result<Recording, GmlgError> 
                     TOPIC_STATE => {
                         let s: StateMsg = serde_json::from_slice(&data).map_err(what)?;
                         let snap = decode_state(path, &s)?;
+                        decoded +=
+                            (s.node.len() + s.hb.len() + snap.node.len() + snap.hb.len()) as u64;
+                        if decoded >= checked + (64 << 20) {
+                            fits(decoded)?;
+                            checked = decoded;
+                        }
                         states.push((s, snap));
                     }
                     TOPIC_METRICS => metrics.push(serde_json::from_slice(&data).map_err(what)?),

@@ -79,6 +79,60 @@ pub fn image_size(width: usize, height: usize, scale: u32) -> (u32, u32) {
     )
 }
 
+/// The largest picture side the run pictures (`pile.png`, `silo.png`) are drawn at.
+pub const PICTURE_MAX_SIDE: u64 = 8192;
+
+/// The scale of a run's picture: 8 pixels per node spacing, less for a lattice whose picture
+/// would be more than [`PICTURE_MAX_SIDE`] pixels on a side (at least 2).
+pub fn picture_scale(width: usize, height: usize) -> u32 {
+    (2..=8)
+        .rev()
+        .find(|&s| {
+            let (w, h) = image_size_u64(width, height, s);
+            w.max(h) <= PICTURE_MAX_SIDE
+        })
+        .unwrap_or(2)
+}
+
+fn image_size_u64(width: usize, height: usize, scale: u32) -> (u64, u64) {
+    let s = scale.max(2) as f64;
+    let xs = 3f64.sqrt() / 2.0;
+    (
+        ((width as f64 - 1.0) * xs * s + s).ceil() as u64,
+        ((height as f64 - 0.5) * s + s).ceil() as u64,
+    )
+}
+
+/// Memory to draw and encode a picture of a `width` × `height` lattice at `scale`: the raster
+/// and the encoder's buffer of about the same size.
+pub fn image_bytes(width: usize, height: usize, scale: u32) -> u64 {
+    let (w, h) = image_size_u64(width, height, scale);
+    w.saturating_mul(h).saturating_mul(3 * 2)
+}
+
+/// Refuse, before any work, pictures of a `width` × `height` lattice at `scale` that would
+/// not fit in memory or in a PNG (sides below 2^31); `setting` = `scale` is what asked for it.
+pub fn check_image(
+    setting: crate::error::Setting,
+    width: usize,
+    height: usize,
+    scale: u32,
+) -> Result<(), GmlgError> {
+    let (w, h) = image_size_u64(width, height, scale);
+    let say = |why: String| {
+        GmlgError::setting(
+            setting,
+            scale,
+            format!("a {width}×{height} lattice's pictures would be {w}×{h} pixels: {why}"),
+        )
+    };
+    if w.max(h) >= 1 << 31 {
+        return Err(say("more than a PNG holds".into()));
+    }
+    crate::memory::fits(image_bytes(width, height, scale))
+        .map_err(|why| say(format!("drawing one {why}")))
+}
+
 /// Pixel centre of node (i, j) in a picture `img_height` pixels high.
 pub fn node_centre(i: usize, j: usize, scale: u32, img_height: u32) -> (f64, f64) {
     let s = scale.max(2) as f64;
@@ -103,7 +157,9 @@ pub fn render_state(
     let mut img = Image {
         width: iw,
         height: ih,
-        rgb: [BACKGROUND].repeat((iw * ih) as usize).concat(),
+        rgb: std::iter::repeat_n(BACKGROUND, iw as usize * ih as usize)
+            .flatten()
+            .collect(),
     };
     let r = s * 0.45;
     let idx = |i: usize, j: usize| i * height + j;
