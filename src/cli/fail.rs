@@ -169,8 +169,22 @@ pub fn parse_error(e: clap::Error) -> ExitCode {
         let _ = e.print();
         return ExitCode::from(if e.use_stderr() { 2 } else { 0 });
     }
-    let text = e.render().to_string();
-    let first = text.lines().next().unwrap_or("invalid command line");
-    eprintln!("error: {}", first.trim_start_matches("error: "));
+    eprintln!("error: {}", one_line(&e.render().to_string()));
     ExitCode::from(2)
+}
+
+/// The first paragraph of clap's message on one line: the lines that complete its first
+/// (the arguments not provided, the possible values) joined after it, the tips and usage left out.
+fn one_line(text: &str) -> String {
+    let mut para = text.lines().take_while(|l| !l.trim().is_empty());
+    let first = para
+        .next()
+        .unwrap_or("invalid command line")
+        .trim_start_matches("error: ");
+    let rest: Vec<&str> = para.map(str::trim).collect();
+    if rest.is_empty() {
+        first.to_string()
+    } else {
+        format!("{first} {}", rest.join(", "))
+    }
 }
