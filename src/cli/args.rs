@@ -1,6 +1,7 @@
 //! The argument groups several commands share, and the value parsers that check a value once,
 //! where it is read (clap reports a bad one as `error: invalid value … for '--flag …': why`).
 
+use super::fail::usage;
 use clap::Args;
 use gmlg::engine::{DEFAULT_P_G, Params, Rules};
 use std::path::{Path, PathBuf};
@@ -122,6 +123,20 @@ impl RulesArg {
     /// The rules bound to `params`; a rule set that does not compile is reported with every
     /// error's file, line, column and caret.
     pub fn load(&self, params: Params) -> anyhow::Result<Rules> {
+        if let Some(d) = self.dir() {
+            rules_dir("--rules ", d)?;
+        }
         Ok(Rules::load(self.dir(), params)?)
+    }
+}
+
+/// A rule directory named on the command line (after `flag`, "" for an operand) that does not
+/// exist or is not a directory: bad usage, one line, exit code 2 (as `sweep plan` says it);
+/// a directory whose rule files do not compile is the compiler's to report.
+pub fn rules_dir(flag: &str, d: &Path) -> anyhow::Result<()> {
+    match std::fs::metadata(d) {
+        Ok(m) if m.is_dir() => Ok(()),
+        Ok(_) => Err(usage(format!("{flag}{}: not a directory", d.display()))),
+        Err(e) => Err(usage(format!("{flag}{}: {e}", d.display()))),
     }
 }

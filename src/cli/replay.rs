@@ -80,6 +80,9 @@ pub struct ReplayArgs {
 }
 
 pub fn run(a: ReplayArgs) -> Result<ExitCode> {
+    if let Some(d) = &a.rules {
+        super::args::rules_dir("--rules ", d)?;
+    }
     let rec = read(&a.file, a.allow_truncated).map_err(flagged(&DEFAULT))?;
     print!("{}", rec.summary());
     if a.info {

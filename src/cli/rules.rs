@@ -1,6 +1,6 @@
 //! `gmlg rules …`: check, show, dump, diff and audit rule sets.
 
-use super::args::{ParamArgs, RulesArg};
+use super::args::{ParamArgs, RulesArg, rules_dir};
 use super::fail::{Failure, usage};
 use anyhow::Result;
 use clap::Subcommand;
@@ -124,6 +124,17 @@ fn compile(dir: &Path) -> Result<Compiled> {
         }
         .into()
     })
+}
+
+/// The rule directory of `--rules` (checked to be one) or the default.
+fn rules_or_default(rules: Option<PathBuf>) -> Result<PathBuf> {
+    match rules {
+        Some(d) => {
+            rules_dir("--rules ", &d)?;
+            Ok(d)
+        }
+        None => Ok(default_dir()),
+    }
 }
 
 fn parse_num(t: &str) -> Option<u32> {
@@ -287,7 +298,7 @@ pub fn run(c: RulesCmd) -> Result<ExitCode> {
 }
 
 fn check(rules: Option<PathBuf>) -> Result<ExitCode> {
-    let dir = rules.unwrap_or_else(default_dir);
+    let dir = rules_or_default(rules)?;
     let c = compile(&dir)?;
     println!(
         "{}: valid rule set (rules hash {:016x})",
@@ -365,7 +376,7 @@ fn show(state: &str, s: ShowInput, params: &ParamArgs, rules: &RulesArg) -> Resu
         fluidized,
     } = s;
     let kind = family.kind();
-    let dir = rules.rules.clone().unwrap_or_else(default_dir);
+    let dir = rules_or_default(rules.rules.clone())?;
     let c = compile(&dir)?;
     let p = params.params();
     let x = [p.p_k, p.p_mu, p.p_g];
@@ -445,7 +456,7 @@ fn dump_cmd(
     rules: Option<PathBuf>,
     family: Option<FamilyArg>,
 ) -> Result<ExitCode> {
-    let dir = rules.unwrap_or_else(default_dir);
+    let dir = rules_or_default(rules)?;
     let c = compile(&dir)?;
     let fam = family.map(|f| f.kind().name().to_string());
     let rows: Vec<DumpRow> = dump(&c)
@@ -511,6 +522,8 @@ fn dump_cmd(
 }
 
 fn diff_cmd(a: &Path, b: &Path) -> Result<ExitCode> {
+    rules_dir("", a)?;
+    rules_dir("", b)?;
     let (ca, cb) = (compile(a)?, compile(b)?);
     let d = diff(&ca, &cb);
     for e in &d {
@@ -538,7 +551,7 @@ fn diff_cmd(a: &Path, b: &Path) -> Result<ExitCode> {
 }
 
 fn audit_cmd(rules: Option<PathBuf>) -> Result<ExitCode> {
-    let dir = rules.unwrap_or_else(default_dir);
+    let dir = rules_or_default(rules)?;
     let c = compile(&dir)?;
     let a = audit(&c);
     let mut per: std::collections::BTreeMap<String, usize> = Default::default();
