@@ -77,6 +77,12 @@ impl ReproduceProgress for Bars {
 }
 
 pub fn run(a: ReproduceArgs) -> Result<ExitCode> {
+    // The rule set is checked before --out is created: a refused run writes nothing.
+    a.rules.load(gmlg::Params {
+        p_k: a.material.p_k,
+        p_mu: 0.5,
+        p_g: a.material.p_g,
+    })?;
     if a.out.exists() && !a.out.is_dir() {
         return Err(super::fail::usage(format!(
             "--out {}: is a file",
