@@ -20,10 +20,19 @@ pub enum KindArg {
     Silo,
 }
 
-/// A plan refuses an existing directory.
+/// A plan refuses an existing directory; a pile plan's sizes are `--sizes`.
 const PLAN: Flags = Flags {
+    settings: &[
+        (Setting::Size, "--sizes"),
+        (Setting::Sizes, "--sizes"),
+        (Setting::Frictions, "--pmu"),
+        (Setting::Runs, "--runs"),
+        (Setting::Grains, "--grains"),
+        (Setting::Warmup, "--warmup"),
+        (Setting::MaxUpdatesPerGrain, "--max-updates-per-grain"),
+        (Setting::Rules, "--rules"),
+    ],
     exists: "a plan goes into a new directory (choose another name or remove it)",
-    ..DEFAULT
 };
 
 /// A silo plan's sizes are its widths.
