@@ -5,7 +5,7 @@ use super::args::{at_least_one, png_scale, record_scale};
 use super::fail::{DEFAULT, flagged, usage};
 use anyhow::{Context, Result};
 use clap::Args;
-use gmlg::error::Setting;
+use gmlg::error::{ErrorKind, GmlgError, Setting};
 use gmlg::record::render::{RenderOptions, check_image};
 use gmlg::record::{Meta, Recorder, Selection, Sink};
 use gmlg::{Rules, World};
@@ -59,6 +59,9 @@ impl RecordArgs {
     /// there (unless `overwrite`).
     pub fn check(&self, experiment: &str, overwrite: bool) -> Result<()> {
         self.selection(experiment)?;
+        if let Some(d) = &self.png {
+            png_dir(d)?;
+        }
         if let Some(p) = &self.record {
             if p.exists() && !overwrite {
                 return Err(usage(format!(
@@ -170,16 +173,41 @@ impl RecordArgs {
         if let Some(d) = &self.png {
             check_image(Setting::PngScale, w.width, w.height, self.png_scale)
                 .map_err(flagged(&DEFAULT))?;
-            sinks.push(Box::new(gmlg::record::png_out::PngSink::create(
-                d,
-                self.png_every,
-                RenderOptions {
-                    scale: self.png_scale,
-                    arrows: self.png_arrows,
-                },
-            )?));
+            sinks.push(Box::new(
+                gmlg::record::png_out::PngSink::create(
+                    d,
+                    self.png_every,
+                    RenderOptions {
+                        scale: self.png_scale,
+                        arrows: self.png_arrows,
+                    },
+                )
+                .map_err(png_err)?,
+            ));
         }
         Ok(Some(Recorder::new(sinks, sel, rules, seed, active_region)))
+    }
+}
+
+/// A `--png DIR` that is a file is refused before anything is written.
+pub fn png_dir(d: &Path) -> Result<()> {
+    if d.exists() && !d.is_dir() {
+        return Err(usage(format!(
+            "--png {}: is a file, not a directory",
+            d.display()
+        )));
+    }
+    Ok(())
+}
+
+/// A `--png DIR` that cannot be used, named by its flag (the library's error is about an
+/// output directory, which the commands otherwise call `--out`).
+pub fn png_err(e: GmlgError) -> anyhow::Error {
+    match e.kind() {
+        ErrorKind::OutputDir { path, problem } => {
+            usage(format!("--png {}: {problem}", path.display()))
+        }
+        _ => flagged(&DEFAULT)(e),
     }
 }
 

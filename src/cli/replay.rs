@@ -3,6 +3,7 @@
 
 use super::args::{at_least_one, png_scale};
 use super::fail::{DEFAULT, Failure, flagged, render, usage};
+use super::record::{png_dir, png_err};
 use anyhow::{Context, Result};
 use clap::Args;
 use gmlg::GmlgError;
@@ -83,9 +84,28 @@ pub fn run(a: ReplayArgs) -> Result<ExitCode> {
     if let Some(d) = &a.rules {
         super::args::rules_dir("--rules ", d)?;
     }
+    // The options are checked before the recording is read, and the summary printed once the
+    // replay is set up: a refused invocation prints and writes nothing.
+    if let Some(t) = &a.to {
+        if t.extension().and_then(|e| e.to_str()) != Some("rrd") {
+            return Err(usage(format!(
+                "--to {}: the file name must end in .rrd",
+                t.display()
+            )));
+        }
+        if !cfg!(feature = "rerun") {
+            return Err(usage(format!(
+                "--to {}: this gmlg was built without the `rerun` feature",
+                t.display()
+            )));
+        }
+    }
+    if let Some(d) = &a.png {
+        png_dir(d)?;
+    }
     let rec = read(&a.file, a.allow_truncated).map_err(flagged(&DEFAULT))?;
-    print!("{}", rec.summary());
     if a.info {
+        print!("{}", rec.summary());
         return Ok(ExitCode::SUCCESS);
     }
     let rules_dir = a.rules.clone().or_else(|| {
@@ -106,23 +126,20 @@ pub fn run(a: ReplayArgs) -> Result<ExitCode> {
         check_image(Setting::RecordScale, w, h, RRD_SCALE).map_err(flagged(&DEFAULT))?;
     }
     if let Some(d) = &a.png {
-        sinks.push(Box::new(gmlg::record::png_out::PngSink::create(
-            d,
-            a.png_every,
-            RenderOptions {
-                scale: a.png_scale,
-                arrows: a.png_arrows,
-            },
-        )?));
+        sinks.push(Box::new(
+            gmlg::record::png_out::PngSink::create(
+                d,
+                a.png_every,
+                RenderOptions {
+                    scale: a.png_scale,
+                    arrows: a.png_arrows,
+                },
+            )
+            .map_err(png_err)?,
+        ));
     }
+    #[cfg(feature = "rerun")]
     if let Some(t) = &a.to {
-        if t.extension().and_then(|e| e.to_str()) != Some("rrd") {
-            return Err(usage(format!(
-                "--to {}: the file name must end in .rrd",
-                t.display()
-            )));
-        }
-        #[cfg(feature = "rerun")]
         sinks.push(Box::new(gmlg::record::rrd_out::RrdSink::create(
             t,
             a.every.unwrap_or(rec.meta.selection.every).max(1),
@@ -131,12 +148,8 @@ pub fn run(a: ReplayArgs) -> Result<ExitCode> {
                 arrows: false,
             },
         )?));
-        #[cfg(not(feature = "rerun"))]
-        return Err(usage(format!(
-            "--to {}: this gmlg was built without the `rerun` feature",
-            t.display()
-        )));
     }
+    print!("{}", rec.summary());
     let bar = super::bar(rec.metrics.len() as u64, a.quiet, "updates");
     bar.set_prefix("replay");
     let opts = ReplayOptions {
