@@ -65,7 +65,7 @@ pub struct GatesArgs {
     #[arg(long, default_value_t = SILO_FULL.width)]
     silo_width: usize,
     /// Grains poured per G4 silo run.
-    #[arg(long, default_value_t = SILO_FULL.grains)]
+    #[arg(long, default_value_t = SILO_FULL.grains, value_parser = at_least_one::<u64>)]
     silo_grains: u64,
     /// G4's friction values, comma-separated, rising (default V1's 0.1,0.3,0.5,0.7,0.9; the
     /// gap must grow from each value to the next, within 1°, and end above where it began).

@@ -37,7 +37,7 @@ pub struct PileArgs {
     #[arg(long, default_value_t = 24)]
     size: usize,
     /// Grains to measure after the warm-up.
-    #[arg(long, default_value_t = 2000)]
+    #[arg(long, default_value_t = 2000, value_parser = at_least_one::<u64>)]
     grains: u64,
     /// Warm-up before measuring: a number of grains, or `auto` (the criterion below).
     #[arg(long, default_value = "auto", long_help = format!("Warm-up before measuring: a number of grains, or `auto`: {AUTO_CRITERION}."))]

@@ -20,7 +20,7 @@ pub struct SiloArgs {
     #[arg(long, default_value_t = SILO_FULL.width)]
     width: usize,
     /// Grains to pour (the defaults are V1's protocol in `gmlg reproduce --full`).
-    #[arg(long, default_value_t = SILO_FULL.grains)]
+    #[arg(long, default_value_t = SILO_FULL.grains, value_parser = at_least_one::<u64>)]
     grains: u64,
     /// Updates between two poured grains.
     #[arg(long, default_value_t = 10, value_parser = at_least_one::<u64>)]
