@@ -137,13 +137,13 @@ fn rules_or_default(rules: Option<PathBuf>) -> Result<PathBuf> {
     }
 }
 
-fn parse_num(t: &str) -> Option<u32> {
+fn parse_num(t: &str) -> Option<u64> {
     if let Some(b) = t.strip_prefix("0b") {
-        u32::from_str_radix(b, 2).ok()
+        u64::from_str_radix(b, 2).ok()
     } else if let Some(x) = t.strip_prefix("0x") {
-        u32::from_str_radix(x, 16).ok()
+        u64::from_str_radix(x, 16).ok()
     } else {
-        t.parse::<u32>().ok()
+        t.parse::<u64>().ok()
     }
 }
 
