@@ -568,6 +568,7 @@ fn usage(t: &mut Table, i: &Inputs) {
 
 /// Bad names and notations: enums, ranges, grain selections, states, Slurm options.
 fn strings(t: &mut Table, i: &Inputs) {
+    let good = i.p("good.mcap");
     let out = i.p("str-out");
     let plan = i.p("plan");
     let new_plan = i.p("str-plan");
@@ -592,6 +593,11 @@ fn strings(t: &mut Table, i: &Inputs) {
         (&["sweep", "submit", &plan, "--dry-run", "--partition", "x;rm"], "--partition \"x;rm\": use letters, digits"),
         (&["sweep", "submit", &plan, "--dry-run", "--time", ""], "--time \"\": use letters, digits and _ . , : - + only"),
         (&["sweep", "submit", &plan, "--dry-run", "--time", "1 h"], "--time \"1 h\": use letters, digits"),
+        (&["sweep", "submit", &plan, "--dry-run", "--time", "abc"], "--time abc: not a Slurm time limit: MINUTES, MINUTES:SECONDS"),
+        (&["sweep", "submit", &plan, "--dry-run", "--time", "1:2:3:4"], "--time 1:2:3:4: not a Slurm time limit"),
+        (&["sweep", "submit", &plan, "--dry-run", "--time", "2-"], "--time 2-: not a Slurm time limit"),
+        (&["replay", &good, "--grain", "5"], "grain 5 is not in this recording (recorded grains: none)"),
+        (&["replay", &good, "--grain", "5", "--info"], "grain 5 is not in this recording"),
     ];
     for (args, says) in rows {
         t.row(args, 2, says);
@@ -753,11 +759,11 @@ fn inputs(t: &mut Table, i: &Inputs) {
         1,
         "1 of 1 tasks are not done (0 missing); run them (gmlg sweep local/run/submit) or merge what is there with --partial",
     );
-    // Recordings: missing, a directory, empty, text, cut short (exit 1: it cannot be read).
+    // Recordings: missing, a directory, empty, text, cut short (exit 2: bad input).
     #[rustfmt::skip]
     let recordings: &[(&[&str], String)] = &[
-        (&["replay", &i.p("missing.mcap")], format!("reading {}: No such file or directory", i.p("missing.mcap"))),
-        (&["replay", &empty], format!("reading {empty}: Is a directory")),
+        (&["replay", &i.p("missing.mcap")], format!("{}: no such file", i.p("missing.mcap"))),
+        (&["replay", &empty], format!("{empty}: a directory, not a recording")),
         (&["replay", &i.p("empty.mcap")], "not an MCAP file (it does not start with the MCAP magic bytes)".into()),
         (&["replay", &i.p("text.mcap"), "--info"], "not an MCAP file".into()),
         (&["replay", &file], format!("{file}: not an MCAP file")),
@@ -765,11 +771,11 @@ fn inputs(t: &mut Table, i: &Inputs) {
         (&["replay", &i.p("cut.mcap"), "--allow-truncated"], "an MCAP file, but not a gmlg recording".into()),
     ];
     for (args, says) in recordings {
-        t.row(args, 1, says);
+        t.row(args, 2, says);
     }
     t.row(
         &["replay", &i.p("cut.mcap"), "--quiet"],
-        1,
+        2,
         "`--allow-truncated` replays what is readable",
     );
     // Run directories for analyze and pile --resume; the C yardstick for bench.

@@ -11,7 +11,7 @@ use gmlg::Rules;
 use gmlg::error::Setting;
 use gmlg::record::Sink;
 use gmlg::record::render::{RenderOptions, check_image};
-use gmlg::record::replay::{ReplayOptions, read, replay};
+use gmlg::record::replay::{ReplayOptions, check_grain, read, replay};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -104,6 +104,9 @@ pub fn run(a: ReplayArgs) -> Result<ExitCode> {
         png_dir(d)?;
     }
     let rec = read(&a.file, a.allow_truncated).map_err(flagged(&DEFAULT))?;
+    if let Some(g) = a.grain {
+        check_grain(&a.file, &rec, g).map_err(flagged(&DEFAULT))?;
+    }
     if a.info {
         print!("{}", rec.summary());
         return Ok(ExitCode::SUCCESS);

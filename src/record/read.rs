@@ -43,6 +43,12 @@ fn missing_end(bytes: &[u8], saw_footer: bool) -> Option<&'static str> {
 /// error unless `allow_truncated`, which keeps every complete record before the cut.
 pub fn read(path: &Path, allow_truncated: bool) -> Result<Recording, GmlgError> {
     let io = |e| GmlgError::io(format!("reading {}", path.display()), e);
+    if !path.exists() {
+        return Err(GmlgError::input(path, "no such file"));
+    }
+    if path.is_dir() {
+        return Err(GmlgError::input(path, "a directory, not a recording"));
+    }
     let len = std::fs::metadata(path).map_err(io)?.len();
     // The file is read whole and its frames are kept decoded: both must fit in memory.
     let fits = |decoded: u64| {

@@ -73,6 +73,29 @@ pub fn check_replayable(rec: &Recording, rules: &Rules) -> Result<(), RecordingP
 
 /// Replay a recording into sinks: every recorded update of the selected stretches, with the
 /// states between key frames re-simulated (`verify`) and checked against the recorded hashes.
+/// Refuse a grain the recording does not hold, naming the ones it does.
+pub fn check_grain(path: &Path, rec: &Recording, n: u64) -> Result<(), GmlgError> {
+    if rec.grains().contains(&n) {
+        return Ok(());
+    }
+    let g = rec.grains();
+    Err(bad(
+        path,
+        format!(
+            "grain {n} is not in this recording (recorded grains: {})",
+            if g.is_empty() {
+                "none".to_string()
+            } else {
+                g.iter()
+                    .take(20)
+                    .map(|x| x.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            }
+        ),
+    ))
+}
+
 pub fn replay(
     path: &Path,
     rec: &Recording,
@@ -84,25 +107,8 @@ pub fn replay(
     if opts.verify {
         check_replayable(rec, rules).map_err(|p| GmlgError::recording(path, p))?;
     }
-    if let Some(n) = opts.grain
-        && !rec.grains().contains(&n)
-    {
-        let g = rec.grains();
-        return Err(bad(
-            path,
-            format!(
-                "grain {n} is not in this recording (recorded grains: {})",
-                if g.is_empty() {
-                    "none".to_string()
-                } else {
-                    g.iter()
-                        .take(20)
-                        .map(|x| x.to_string())
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                }
-            ),
-        ));
+    if let Some(n) = opts.grain {
+        check_grain(path, rec, n)?;
     }
     let mut run = Run {
         path,

@@ -52,6 +52,26 @@ pub struct SlurmScripts {
     pub array_spec: Option<String>,
 }
 
+/// Whether `t` is one of the time formats `sbatch --time` accepts.
+fn slurm_time(t: &str) -> bool {
+    if t.eq_ignore_ascii_case("unlimited") || t.eq_ignore_ascii_case("infinite") {
+        return true;
+    }
+    let num = |s: &str| !s.is_empty() && s.len() <= 9 && s.bytes().all(|b| b.is_ascii_digit());
+    let (days, rest) = match t.split_once('-') {
+        Some((d, r)) => (Some(d), r),
+        None => (None, t),
+    };
+    let parts: Vec<&str> = rest.split(':').collect();
+    if !parts.iter().all(|p| num(p)) {
+        return false;
+    }
+    match days {
+        Some(d) => num(d) && (1..=3).contains(&parts.len()),
+        None => (1..=3).contains(&parts.len()),
+    }
+}
+
 impl Sweep {
     /// Write `slurm/array.sbatch` and `slurm/merge.sbatch` (and create `slurm/logs/`).
     pub fn write_slurm_scripts(&self, o: &SlurmOptions) -> Result<SlurmScripts, GmlgError> {
@@ -68,6 +88,15 @@ impl Sweep {
                     "use letters, digits and _ . , : - + only",
                 ));
             }
+        }
+        if let Some(t) = &o.time
+            && !slurm_time(t)
+        {
+            return Err(GmlgError::setting(
+                Setting::Time,
+                t,
+                "not a Slurm time limit: MINUTES, MINUTES:SECONDS, HOURS:MINUTES:SECONDS, DAYS-HOURS, DAYS-HOURS:MINUTES or DAYS-HOURS:MINUTES:SECONDS",
+            ));
         }
         if o.max_parallel == Some(0) {
             return Err(GmlgError::setting(
