@@ -28,15 +28,27 @@ pub(super) fn bad(path: &Path, msg: impl std::fmt::Display) -> GmlgError {
 }
 
 /// What a file that may be cut short lacks at its end: its footer record, or the closing
-/// magic bytes after a complete footer.
-fn missing_end(bytes: &[u8], saw_footer: bool) -> Option<&'static str> {
+/// magic bytes after a complete footer (`tail`: its last 8 bytes, of `len`).
+fn missing_end(len: u64, tail: &[u8], saw_footer: bool) -> Option<&'static str> {
     if !saw_footer {
         Some("an MCAP footer")
-    } else if bytes.len() < 16 || !bytes.ends_with(mcap::MAGIC) {
+    } else if len < 16 || tail != mcap::MAGIC {
         Some("the closing MCAP magic bytes")
     } else {
         None
     }
+}
+
+/// The first and the last 8 bytes of a file of `len` bytes (shorter: what there is).
+fn ends(f: &mut std::fs::File, len: u64) -> std::io::Result<(Vec<u8>, Vec<u8>)> {
+    use std::io::{Read, Seek, SeekFrom};
+    let mut head = Vec::new();
+    (&mut *f).take(8).read_to_end(&mut head)?;
+    let mut tail = Vec::new();
+    f.seek(SeekFrom::Start(len.saturating_sub(8)))?;
+    f.take(8).read_to_end(&mut tail)?;
+    f.seek(SeekFrom::Start(0))?;
+    Ok((head, tail))
 }
 
 /// Read and validate a recording. A file cut short (a run killed without warning) is an
@@ -49,24 +61,24 @@ pub fn read(path: &Path, allow_truncated: bool) -> Result<Recording, GmlgError> 
     if path.is_dir() {
         return Err(GmlgError::input(path, "a directory, not a recording"));
     }
-    let len = std::fs::metadata(path).map_err(io)?.len();
-    // The file is read whole and its frames are kept decoded: both must fit in memory.
+    let mut file = std::fs::File::open(path).map_err(io)?;
+    let len = file.metadata().map_err(io)?.len();
+    // The file is streamed (one chunk at a time), but its frames are kept decoded: they must
+    // fit in memory.
     let fits = |decoded: u64| {
-        crate::memory::fits(len + decoded).map_err(|why| {
+        crate::memory::fits(decoded).map_err(|why| {
             bad(
                 path,
                 format!(
-                    "replaying it (the file and {} of frames decoded so far) {why}; record fewer grains or frames (--record-grains, --record-every)",
-                    crate::memory::human(decoded)
-                ),
+                    "replaying it (its frames decoded so far) {why}; record fewer grains or frames (--record-grains, --record-every)",
+                )
             )
         })
     };
-    fits(0)?;
     let mut decoded = 0u64;
     let mut checked = 0u64;
-    let bytes = std::fs::read(path).map_err(io)?;
-    if bytes.len() < 8 || &bytes[..8] != mcap::MAGIC {
+    let (head, tail) = ends(&mut file, len).map_err(io)?;
+    if head != mcap::MAGIC {
         return Err(bad(
             path,
             "not an MCAP file (it does not start with the MCAP magic bytes)",
@@ -81,7 +93,7 @@ pub fn read(path: &Path, allow_truncated: bool) -> Result<Recording, GmlgError> 
     let mut truncated = None;
     let mut saw_footer = false;
     let mut n_msg = 0u64;
-    for rec in Records::new(&bytes) {
+    for rec in Records::new(std::io::BufReader::with_capacity(1 << 20, file)) {
         let rec = match rec {
             Ok(r) => r,
             Err(e) => {
@@ -171,7 +183,7 @@ pub fn read(path: &Path, allow_truncated: bool) -> Result<Recording, GmlgError> 
             _ => {}
         }
     }
-    if let Some(what) = missing_end(&bytes, saw_footer)
+    if let Some(what) = missing_end(len, &tail, saw_footer)
         && truncated.is_none()
     {
         let msg = format!(
@@ -220,7 +232,7 @@ pub fn read(path: &Path, allow_truncated: bool) -> Result<Recording, GmlgError> 
         metrics,
         events,
         topics,
-        file_bytes: bytes.len() as u64,
+        file_bytes: len,
         truncated,
     })
 }
@@ -233,17 +245,17 @@ const RECORD_LIMIT: usize = 256 << 20;
 ///
 /// Chunks are decompressed here, not by the `mcap` crate: its streaming decompressor loops
 /// forever on a chunk whose compressed size was damaged (seen with one flipped byte).
-struct Records<'a> {
-    buf: &'a [u8],
+struct Records<R> {
+    src: R,
     reader: mcap::sans_io::LinearReader,
     inner: std::collections::VecDeque<mcap::records::Record<'static>>,
     failed: bool,
 }
 
-impl<'a> Records<'a> {
-    fn new(buf: &'a [u8]) -> Records<'a> {
+impl<R: std::io::Read> Records<R> {
+    fn new(src: R) -> Records<R> {
         Records {
-            buf,
+            src,
             reader: mcap::sans_io::LinearReader::new_with_options(
                 mcap::sans_io::LinearReaderOptions::default()
                     .with_skip_end_magic(true)
@@ -290,7 +302,7 @@ impl<'a> Records<'a> {
     }
 }
 
-impl Iterator for Records<'_> {
+impl<R: std::io::Read> Iterator for Records<R> {
     type Item = Result<mcap::records::Record<'static>, String>;
     fn next(&mut self) -> Option<Self::Item> {
         use mcap::sans_io::LinearReadEvent;
@@ -303,10 +315,21 @@ impl Iterator for Records<'_> {
         while let Some(event) = self.reader.next_event() {
             match event {
                 Ok(LinearReadEvent::ReadRequest(need)) => {
-                    let len = need.min(self.buf.len());
-                    self.reader.insert(len).copy_from_slice(&self.buf[..len]);
-                    self.reader.notify_read(len);
-                    self.buf = &self.buf[len..];
+                    // A read of 0 bytes is the end of the file: the reader then reports the
+                    // record it was in as cut short, or ends.
+                    let n = loop {
+                        match self.src.read(self.reader.insert(need)) {
+                            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                            r => break r,
+                        }
+                    };
+                    match n {
+                        Ok(n) => self.reader.notify_read(n),
+                        Err(e) => {
+                            self.failed = true;
+                            return Some(Err(format!("reading: {e}")));
+                        }
+                    }
                 }
                 Ok(LinearReadEvent::Record { data, opcode }) => {
                     let rec = match mcap::parse_record(opcode, data) {
