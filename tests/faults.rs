@@ -285,7 +285,7 @@ fn record_refuses_an_existing_file_without_force_and_a_missing_directory_before_
 }
 
 #[test]
-fn a_resume_says_that_it_does_not_continue_the_interrupted_runs_recording() {
+fn a_resume_records_into_a_new_segment_never_over_the_interrupted_runs_recording() {
     let d = scratch("resume-record");
     let out = d.join("run");
     let mcap = d.join("first.mcap");
@@ -298,17 +298,42 @@ fn a_resume_says_that_it_does_not_continue_the_interrupted_runs_recording() {
     signal(&child, libc::SIGTERM);
     assert_eq!(child.wait().unwrap().code(), Some(143));
     let first = std::fs::read(&mcap).unwrap();
-    // The same --record file again: refused, the first part kept.
+    let quiet = d.join("quiet");
+    copy_run(&out, &quiet);
+    // The same --record file again: refused, the first part kept, a new segment named.
     let o = out.to_str().unwrap();
     let m = mcap.to_str().unwrap();
     let (c, _, err) = gmlg(&["pile", "--resume", o, "--quiet", "--record", m]);
     assert_eq!(c, 2, "{err}");
+    let second = d.join("first-2.mcap");
+    assert!(
+        err.contains(&format!("--record {}", second.display())),
+        "{err}"
+    );
     assert_eq!(std::fs::read(&mcap).unwrap(), first);
+    // Into that segment: both parts replay exactly.
+    let s = second.to_str().unwrap();
+    let (c, _, err) = gmlg(&[
+        "pile",
+        "--resume",
+        o,
+        "--quiet",
+        "--record",
+        s,
+        "--record-every",
+        "1000",
+    ]);
+    assert_eq!(c, 0, "{err}");
+    assert_eq!(std::fs::read(&mcap).unwrap(), first, "never overwritten");
+    for f in [m, s] {
+        let (c, out, err) = gmlg(&["replay", f, "--quiet"]);
+        assert_eq!(c, 0, "{f}: {err}");
+        assert!(out.contains("exact replay:"), "{out}");
+    }
     // Without --record: it runs and says that it records nothing.
-    let (c, _, err) = gmlg(&["pile", "--resume", o, "--quiet"]);
+    let (c, _, err) = gmlg(&["pile", "--resume", quiet.to_str().unwrap(), "--quiet"]);
     assert_eq!(c, 0, "{err}");
     assert!(err.contains("records nothing"), "{err}");
-    assert_eq!(std::fs::read(&mcap).unwrap(), first, "never overwritten");
 }
 
 #[test]

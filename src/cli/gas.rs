@@ -4,7 +4,7 @@
 use super::args::{ParamArgs, RulesArg, at_least_one, probability, threads};
 use super::fail::{DEFAULT, Flags, flagged};
 use super::pool;
-use super::record::{RecordArgs, finish, interrupted, stop_on_signal};
+use super::record::{Overwrite, RecordArgs, finish, interrupted, stop_on_signal};
 use anyhow::Result;
 use clap::Args;
 use gmlg::engine::Profile;
@@ -66,7 +66,7 @@ pub struct GasArgs {
 }
 
 pub fn run(a: GasArgs) -> Result<ExitCode> {
-    a.rec.check("gas", a.force)?;
+    a.rec.check("gas", Overwrite::forced(a.force))?;
     let rules = a.rules.load(a.params.params())?;
     let mut w = if a.periodic {
         World::new(a.width, a.height, true)

@@ -3,7 +3,7 @@
 
 use super::args::{ParamArgs, RulesArg, at_least_one, threads};
 use super::fail::{DEFAULT, Flags, flagged, with_hint};
-use super::record::{RecordArgs, finish};
+use super::record::{Overwrite, RecordArgs, finish};
 use super::{bar, pool};
 use anyhow::Result;
 use clap::Args;
@@ -143,7 +143,14 @@ fn fresh(a: &PileArgs) -> Result<(RunOptions, Rules, DirLock)> {
 
 pub fn run(a: PileArgs) -> Result<ExitCode> {
     // Recording options are checked before the output directory is touched.
-    a.rec.check("pile", a.force)?;
+    a.rec.check(
+        "pile",
+        if a.resume.is_some() {
+            Overwrite::Resuming
+        } else {
+            Overwrite::forced(a.force)
+        },
+    )?;
     let stop = super::signals::catch();
     // The lock is held until the run returns (signals included: they end it by returning).
     let (opts, rules, resume, _lock) = match &a.resume {

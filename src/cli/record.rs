@@ -57,15 +57,22 @@ impl RecordArgs {
     /// Check the options for an experiment (`gas`, `pile`, `silo`) before anything is
     /// written: the selection, and a recording file that can be created and is not already
     /// there (unless `overwrite`).
-    pub fn check(&self, experiment: &str, overwrite: bool) -> Result<()> {
+    pub fn check(&self, experiment: &str, overwrite: Overwrite) -> Result<()> {
         self.selection(experiment)?;
         if let Some(d) = &self.png {
             png_dir(d)?;
         }
         if let Some(p) = &self.record {
-            if p.exists() && !overwrite {
+            if p.exists() && overwrite == Overwrite::Resuming {
                 return Err(usage(format!(
-                    "--record {}: the file exists; use --force to overwrite it, or record into a new file (a resumed run records into a new file too)",
+                    "--record {}: the file exists, and a resumed run never adds to or overwrites a recording: record this part into a new file (e.g. --record {})",
+                    p.display(),
+                    next_segment(p).display()
+                )));
+            }
+            if p.exists() && overwrite == Overwrite::No {
+                return Err(usage(format!(
+                    "--record {}: the file exists; use --force to overwrite it, or record into a new file",
                     p.display()
                 )));
             }
@@ -209,6 +216,36 @@ pub fn png_err(e: GmlgError) -> anyhow::Error {
         }
         _ => flagged(&DEFAULT)(e),
     }
+}
+
+/// Whether `--record` may replace an existing file.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Overwrite {
+    No,
+    /// `--force`.
+    Yes,
+    /// A resumed run: never (its recording so far is in that file).
+    Resuming,
+}
+
+impl Overwrite {
+    pub fn forced(force: bool) -> Overwrite {
+        if force { Overwrite::Yes } else { Overwrite::No }
+    }
+}
+
+/// The first free `STEM-K.EXT` (K = 2, 3, …) beside `p`: the next segment of a recording.
+fn next_segment(p: &Path) -> PathBuf {
+    let stem = p
+        .file_stem()
+        .map_or_else(String::new, |s| s.to_string_lossy().into_owned());
+    let ext = p
+        .extension()
+        .map_or_else(String::new, |e| format!(".{}", e.to_string_lossy()));
+    (2..)
+        .map(|k| p.with_file_name(format!("{stem}-{k}{ext}")))
+        .find(|c| !c.exists())
+        .expect("a free name")
 }
 
 /// An MCAP or Rerun sink by the file's extension.

@@ -2,7 +2,7 @@
 
 use super::args::{ParamArgs, RulesArg, at_least_one, threads};
 use super::fail::{DEFAULT, flagged};
-use super::record::{RecordArgs, finish, interrupted, stop_on_signal};
+use super::record::{Overwrite, RecordArgs, finish, interrupted, stop_on_signal};
 use super::{bar, pool};
 use anyhow::Result;
 use clap::Args;
@@ -58,7 +58,7 @@ pub struct SiloArgs {
 }
 
 pub fn run(a: SiloArgs) -> Result<ExitCode> {
-    a.rec.check("silo", a.force)?;
+    a.rec.check("silo", Overwrite::forced(a.force))?;
     let mut cfg = SiloConfig::new(a.width, a.grains, a.seed);
     cfg.interval = a.interval;
     cfg.sample_every = a.sample_every;
