@@ -342,27 +342,55 @@ struct Covered {
 /// Check that `path` still holds the prefix `c` a checkpoint covers (length, hash, this
 /// version's header, one row per measured grain); its hash.
 fn check_prefix(path: &Path, c: &Covered) -> Result<u64, GmlgError> {
-    let bytes = match std::fs::read(path) {
-        Ok(b) => b,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Vec::new(),
-        Err(e) => return Err(GmlgError::io(format!("reading {}", path.display()), e)),
-    };
+    use std::io::Read;
     let refuse = |what: String| {
         GmlgError::input(
             path,
             format!("{what}: the run cannot be continued exactly; start it again"),
         )
     };
+    let io = |e| GmlgError::io(format!("reading {}", path.display()), e);
+    let (file, len) = match std::fs::File::open(path) {
+        Ok(f) => {
+            let len = f.metadata().map_err(io)?.len();
+            (Some(f), len)
+        }
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => (None, 0),
+        Err(e) => return Err(io(e)),
+    };
     // A shorter file (deleted, truncated or replaced since the checkpoint) would be padded
     // with NUL bytes, a hole in the data.
-    let Some(prefix) = bytes.get(..c.bytes as usize) else {
+    let Some(file) = file.filter(|_| len >= c.bytes) else {
         return Err(refuse(format!(
-            "holds {} bytes but the checkpoint covers the first {}; the file was truncated or replaced after the checkpoint",
-            bytes.len(),
+            "holds {len} bytes but the checkpoint covers the first {}; the file was truncated or replaced after the checkpoint",
             c.bytes
         )));
     };
-    let h = crate::ruleset::tables::fnv1a(prefix);
+    // The covered prefix, streamed: its hash, its first line, its rows and its last byte.
+    let mut r = std::io::BufReader::with_capacity(1 << 16, file.take(c.bytes));
+    let mut h = crate::ruleset::tables::fnv1a(b"");
+    let (mut head, mut in_head) = (Vec::new(), true);
+    let (mut newlines, mut last) = (0u64, None);
+    let mut buf = vec![0u8; 1 << 16];
+    loop {
+        let n = r.read(&mut buf).map_err(io)?;
+        if n == 0 {
+            break;
+        }
+        let b = &buf[..n];
+        h = crate::ruleset::tables::fnv1a_extend(h, b);
+        if in_head {
+            match b.iter().position(|&x| x == b'\n') {
+                Some(k) => {
+                    head.extend_from_slice(&b[..k]);
+                    in_head = false;
+                }
+                None => head.extend_from_slice(b),
+            }
+        }
+        newlines += b.iter().filter(|&&x| x == b'\n').count() as u64;
+        last = b.last().copied();
+    }
     if format!("{h:016x}") != c.hash {
         return Err(refuse(format!(
             "its first {} bytes hash to {h:016x}, not to the checkpoint's {}; the file was changed after the checkpoint",
@@ -370,7 +398,6 @@ fn check_prefix(path: &Path, c: &Covered) -> Result<u64, GmlgError> {
         )));
     }
     // Rows of another version would mix two widths in one file.
-    let head = prefix.split(|&b| b == b'\n').next().unwrap_or_default();
     if head != HEADER.as_bytes() {
         return Err(GmlgError::format(
             path,
@@ -380,12 +407,12 @@ fn check_prefix(path: &Path, c: &Covered) -> Result<u64, GmlgError> {
             ),
         ));
     }
-    if !prefix.ends_with(b"\n") {
+    if last != Some(b'\n') {
         return Err(refuse(
             "the checkpoint's prefix ends in the middle of a row".into(),
         ));
     }
-    let rows = prefix.iter().filter(|&&b| b == b'\n').count() as u64 - 1; // the header's
+    let rows = newlines - 1; // the header's
     if rows != c.rows {
         return Err(refuse(format!(
             "its covered part holds {rows} rows but the checkpoint's driver state counts {} measured grains",

@@ -54,10 +54,12 @@ impl<'a> CsvRow<'a> {
     }
 }
 
-/// The text of a file.
+/// The text of a file; a missing one is bad input (it names the file), other failures I/O.
 pub fn read_text(path: &Path) -> Result<String, GmlgError> {
-    std::fs::read_to_string(path)
-        .map_err(|e| GmlgError::io(format!("reading {}", path.display()), e))
+    std::fs::read_to_string(path).map_err(|e| match e.kind() {
+        std::io::ErrorKind::NotFound => GmlgError::input(path, "no such file"),
+        _ => GmlgError::io(format!("reading {}", path.display()), e),
+    })
 }
 
 /// A JSON file as `T`; a malformed one is a [`ErrorKind::Format`] error naming the file.

@@ -251,14 +251,14 @@ impl Image {
     #[inline]
     fn put(&mut self, x: u32, y: u32, c: [u8; 3]) {
         if x < self.width && y < self.height {
-            let p = ((y * self.width + x) * 3) as usize;
+            let p = (y as usize * self.width as usize + x as usize) * 3;
             self.rgb[p..p + 3].copy_from_slice(&c);
         }
     }
 
     /// The colour at pixel (x, y), counted from the top left.
     pub fn pixel(&self, x: u32, y: u32) -> [u8; 3] {
-        let p = ((y * self.width + x) * 3) as usize;
+        let p = (y as usize * self.width as usize + x as usize) * 3;
         [self.rgb[p], self.rgb[p + 1], self.rgb[p + 2]]
     }
 

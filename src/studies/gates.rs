@@ -488,14 +488,18 @@ fn g3(runs: &[GateRun]) -> Gate {
             big.iter()
                 .map(|r| {
                     format!(
-                        "L={} p_mu={}: max M {} ({:.0}% of mass), CV(M) {:.1}, {} large events, interval CV {:.2}",
+                        "L={} p_mu={}: max M {} ({:.0}% of mass), CV(M) {:.1}, {} large events, interval CV {}",
                         r.size,
                         r.p_mu,
                         r.max_outflow,
                         100.0 * r.max_outflow_frac,
                         r.outflow_cv,
                         r.large_events,
-                        r.interval_cv
+                        if r.interval_cv.is_nan() {
+                            "n/a (fewer than 3 large events)".to_string()
+                        } else {
+                            format!("{:.2}", r.interval_cv)
+                        }
                     )
                 })
                 .collect::<Vec<_>>()

@@ -148,7 +148,7 @@ fn v2_v3(mass: &[Group]) -> Vec<Verdict> {
         (false, true) => Some("the L = 48 spectrum is"),
     }
     .map_or(String::new(), |w| {
-        format!(" ({w} largest at its lowest searched frequency: red, no dominant period)")
+        format!(" ({w} largest at the lowest searched frequency: red, no dominant period)")
     });
     // Quasi-periodic at the paper's scale: an interior peak at L = 48 with a period within a
     // factor 4 of 4000 grains, more than twice as prominent as at L = 24.
