@@ -482,32 +482,12 @@ fn damaged_and_foreign_files_give_clear_errors_never_panics() {
     let mut bad = s.clone();
     bad.hash = "0000000000000000".into();
     let edited = d.join("edited.mcap");
-    let mut w = mcap::Writer::new(std::io::BufWriter::new(
-        std::fs::File::create(&edited).unwrap(),
-    ))
-    .unwrap();
-    let mut md = BTreeMap::new();
-    md.insert("json".into(), serde_json::to_string(&rec.meta).unwrap());
-    w.write_metadata(&mcap::records::Metadata {
-        name: "gmlg".into(),
-        metadata: md,
-    })
-    .unwrap();
-    let ch = w
-        .add_channel(0, TOPIC_STATE, "json", &BTreeMap::new())
-        .unwrap();
-    w.write_to_known_channel(
-        &mcap::records::MessageHeader {
-            channel_id: ch,
-            sequence: 0,
-            log_time: 0,
-            publish_time: 0,
-        },
-        &serde_json::to_vec(&bad).unwrap(),
-    )
-    .unwrap();
-    w.finish().unwrap();
-    drop(w);
+    write_recording(
+        &edited,
+        &serde_json::to_value(&rec.meta).unwrap(),
+        &[serde_json::to_vec(&bad).unwrap()],
+        true,
+    );
     let e = expect_err(&edited, false);
     assert!(e.contains("the file is corrupted"), "{e}");
     assert!(!bytes.is_empty());

@@ -178,19 +178,11 @@ impl RecordArgs {
             sinks.push(open_sink(p, &meta, self.record_every, self.record_scale)?);
         }
         if let Some(d) = &self.png {
-            check_image(Setting::PngScale, w.width, w.height, self.png_scale)
-                .map_err(flagged(&DEFAULT))?;
-            sinks.push(Box::new(
-                gmlg::record::png_out::PngSink::create(
-                    d,
-                    self.png_every,
-                    RenderOptions {
-                        scale: self.png_scale,
-                        arrows: self.png_arrows,
-                    },
-                )
-                .map_err(png_err)?,
-            ));
+            let image = RenderOptions {
+                scale: self.png_scale,
+                arrows: self.png_arrows,
+            };
+            sinks.push(png_sink(d, self.png_every, image, (w.width, w.height))?);
         }
         Ok(Some(Recorder::new(sinks, sel, rules, seed, active_region)))
     }
@@ -216,6 +208,20 @@ pub fn png_err(e: GmlgError) -> anyhow::Error {
         }
         _ => flagged(&DEFAULT)(e),
     }
+}
+
+/// The `--png DIR` sink of frames of a `width` × `height` lattice, its pictures' memory
+/// checked first.
+pub fn png_sink(
+    dir: &Path,
+    every: u64,
+    image: RenderOptions,
+    (width, height): (usize, usize),
+) -> Result<Box<dyn Sink>> {
+    check_image(Setting::PngScale, width, height, image.scale).map_err(flagged(&DEFAULT))?;
+    Ok(Box::new(
+        gmlg::record::png_out::PngSink::create(dir, every, image).map_err(png_err)?,
+    ))
 }
 
 /// Whether `--record` may replace an existing file.

@@ -3,7 +3,7 @@
 
 use super::args::{at_least_one, png_scale};
 use super::fail::{DEFAULT, Failure, flagged, render, usage};
-use super::record::{png_dir, png_err};
+use super::record::{png_dir, png_sink};
 use anyhow::{Context, Result};
 use clap::Args;
 use gmlg::GmlgError;
@@ -122,24 +122,15 @@ pub fn run(a: ReplayArgs) -> Result<ExitCode> {
         .with_context(|| "loading the rules for the replay".to_string())?;
     let mut sinks: Vec<Box<dyn Sink>> = Vec::new();
     let (w, h) = (rec.meta.width, rec.meta.height);
-    if a.png.is_some() {
-        check_image(Setting::PngScale, w, h, a.png_scale).map_err(flagged(&DEFAULT))?;
-    }
     if a.to.is_some() {
         check_image(Setting::RecordScale, w, h, RRD_SCALE).map_err(flagged(&DEFAULT))?;
     }
     if let Some(d) = &a.png {
-        sinks.push(Box::new(
-            gmlg::record::png_out::PngSink::create(
-                d,
-                a.png_every,
-                RenderOptions {
-                    scale: a.png_scale,
-                    arrows: a.png_arrows,
-                },
-            )
-            .map_err(png_err)?,
-        ));
+        let image = RenderOptions {
+            scale: a.png_scale,
+            arrows: a.png_arrows,
+        };
+        sinks.push(png_sink(d, a.png_every, image, (w, h))?);
     }
     #[cfg(feature = "rerun")]
     if let Some(t) = &a.to {

@@ -80,7 +80,11 @@ pub fn json_sorted<T: serde::Serialize>(v: &T) -> String {
 /// error the temporary file is removed and `path` is left as it was.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), GmlgError> {
     use std::io::Write;
-    let tmp = path.with_extension("tmp");
+    // NAME.tmp beside NAME (not NAME with its extension replaced: `a.csv` and `a.png` would
+    // share one temporary file).
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(".tmp");
+    let tmp = path.with_file_name(name);
     let written = std::fs::File::create(&tmp)
         .and_then(|mut f| f.write_all(bytes).and_then(|()| f.sync_all()));
     if let Err(e) = written {
