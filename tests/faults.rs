@@ -419,6 +419,16 @@ fn a_damaged_or_inconsistent_checkpoint_is_refused_with_what_is_wrong_and_nothin
             "counts 999999 measured grains",
         ),
         (
+            "a sealed size no run could have",
+            seal(Box::new(|c| c.cfg.size = 2)),
+            "checkpoint",
+        ),
+        (
+            "sealed parameters out of range",
+            seal(Box::new(|c| c.params.p_mu = 1.5)),
+            "checkpoint",
+        ),
+        (
             "a changed row in grains.csv",
             Box::new(|dir: &Path| {
                 let p = dir.join("grains.csv");
@@ -438,6 +448,10 @@ fn a_damaged_or_inconsistent_checkpoint_is_refused_with_what_is_wrong_and_nothin
         assert_eq!(c, 2, "{what}: refused as bad input: {err}");
         assert!(err.contains(says), "{what}: {err}");
         assert!(err.contains("start"), "{what}: says what to do: {err}");
+        assert!(
+            !err.contains("--size") && !err.contains("--pmu"),
+            "{what}: names a flag never given: {err}"
+        );
         assert_eq!(
             std::fs::read(dir.join("grains.csv")).unwrap(),
             before,

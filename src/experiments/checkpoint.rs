@@ -197,5 +197,12 @@ pub fn read_checkpoint(dir: &Path) -> Result<Checkpoint, GmlgError> {
             "its content hashes to {got}, not to its checksum {want} (damaged or edited)"
         )));
     }
-    serde_json::from_str(&body).map_err(|e| GmlgError::format(&p, e.line(), e.to_string()))
+    let c: Checkpoint =
+        serde_json::from_str(&body).map_err(|e| GmlgError::format(&p, e.line(), e.to_string()))?;
+    // Settings no run could have had: said as the checkpoint's, not as flags never given.
+    c.cfg
+        .validate()
+        .and_then(|()| c.params.validate())
+        .map_err(|e| damaged(&format!("holds settings no run could have ({e})")))?;
+    Ok(c)
 }
