@@ -650,6 +650,7 @@ fn submit_writes_the_array_and_merge_scripts_and_needs_sbatch() {
     let merge = std::fs::read_to_string(d.join("slurm/merge.sbatch")).unwrap();
     assert!(out.contains(&array) && out.contains(&merge), "{out}");
     assert!(array.contains("#SBATCH --array=0-3%3\n"), "{array}");
+    assert!(array.contains("#SBATCH --signal=B:TERM@60\n"), "{array}");
     assert!(
         array.contains("#SBATCH --partition=short\n") && array.contains("#SBATCH --time=0:10:00\n")
     );

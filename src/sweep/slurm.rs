@@ -149,6 +149,9 @@ impl Sweep {
              #SBATCH --ntasks=1\n\
              #SBATCH --cpus-per-task=1\n\
              #SBATCH --output={logs}/task-%a-job-%A.out\n\
+             # SIGTERM a minute before the time limit: a pile task checkpoints, and a resubmission\n\
+             # continues it from there.\n\
+             #SBATCH --signal=B:TERM@60\n\
              {common}\
              set -euo pipefail\n\
              exec {exe} sweep run {d}\n",
