@@ -655,6 +655,10 @@ fn a_sweep_task_stopped_by_sigterm_keeps_its_checkpoint_and_the_next_run_continu
         assert!(err.contains("checkpoint"), "{err}");
         let (_, status, _) = gmlg(&["sweep", "status", c_]);
         assert!(status.contains("interrupted"), "{status}");
+        assert!(
+            status.contains("checkpoint at grain ") && status.contains(" of 20000 in tasks/"),
+            "{status}"
+        );
         assert!(!cut.join(format!("tasks/{task:04}/done.json")).exists());
     }
     let (c, _, err) = gmlg(&["sweep", "local", c_, "--jobs", "1", "--quiet"]);

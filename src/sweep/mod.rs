@@ -346,8 +346,27 @@ impl Sweep {
                                 .is_file()
                         })
                     }) {
+                        let dir = self.dir.join(format!("tasks/{n:04}.tmp-{p}"));
+                        let at = match crate::experiments::checkpoint::read_checkpoint(&dir) {
+                            Ok(c) => {
+                                let st: Option<crate::experiments::driver::DriverState> =
+                                    serde_json::from_value(c.driver).ok();
+                                match st {
+                                    Some(s) if s.warming => {
+                                        format!(" in its warm-up (grain {})", s.warmup_grains)
+                                    }
+                                    Some(s) => format!(
+                                        " at grain {} of {}",
+                                        s.measured,
+                                        self.tasks[n].grains()
+                                    ),
+                                    None => String::new(),
+                                }
+                            }
+                            Err(_) => " (damaged: the next run starts again)".into(),
+                        };
                         return TaskState::Interrupted(format!(
-                            "checkpoint in tasks/{n:04}.tmp-{p}; the next run continues it"
+                            "checkpoint{at} in tasks/{n:04}.tmp-{p}; the next run continues it"
                         ));
                     }
                     match read_json_opt::<FailedMarker>(&self.failed_path(n)) {
