@@ -54,15 +54,7 @@ fn ends(f: &mut std::fs::File, len: u64) -> std::io::Result<(Vec<u8>, Vec<u8>)> 
 /// Read and validate a recording. A file cut short (a run killed without warning) is an
 /// error unless `allow_truncated`, which keeps every complete record before the cut.
 pub fn read(path: &Path, allow_truncated: bool) -> Result<Recording, GmlgError> {
-    let io = |e| GmlgError::io(format!("reading {}", path.display()), e);
-    if !path.exists() {
-        return Err(GmlgError::input(path, "no such file"));
-    }
-    if path.is_dir() {
-        return Err(GmlgError::input(path, "a directory, not a recording"));
-    }
-    let mut file = std::fs::File::open(path).map_err(io)?;
-    let len = file.metadata().map_err(io)?.len();
+    let (file, len, tail) = open(path)?;
     // The file is streamed (one chunk at a time), but its frames are kept decoded: they must
     // fit in memory.
     let fits = |decoded: u64| {
@@ -77,13 +69,6 @@ pub fn read(path: &Path, allow_truncated: bool) -> Result<Recording, GmlgError> 
     };
     let mut decoded = 0u64;
     let mut checked = 0u64;
-    let (head, tail) = ends(&mut file, len).map_err(io)?;
-    if head != mcap::MAGIC {
-        return Err(bad(
-            path,
-            "not an MCAP file (it does not start with the MCAP magic bytes)",
-        ));
-    }
     let mut meta: Option<Meta> = None;
     let mut channels: BTreeMap<u16, String> = BTreeMap::new();
     let mut topics: BTreeMap<String, u64> = BTreeMap::new();
@@ -112,34 +97,7 @@ pub fn read(path: &Path, allow_truncated: bool) -> Result<Recording, GmlgError> 
         };
         use mcap::records::Record;
         match rec {
-            Record::Metadata(m) if m.name == METADATA_NAME => {
-                let j = m
-                    .metadata
-                    .get("json")
-                    .ok_or_else(|| bad(path, "the gmlg metadata record has no `json` entry"))?;
-                let mt: Meta = serde_json::from_str(j)
-                    .map_err(|e| bad(path, format!("the gmlg metadata record: {e}")))?;
-                if mt.magic != MAGIC {
-                    return Err(bad(
-                        path,
-                        format!("metadata magic {:?} is not {MAGIC:?}", mt.magic),
-                    ));
-                }
-                if mt.schema_version > SCHEMA_VERSION {
-                    return Err(bad(
-                        path,
-                        format!(
-                            "recorded with schema version {} by gmlg {}; this gmlg {} reads versions up to {SCHEMA_VERSION}: update gmlg",
-                            mt.schema_version,
-                            mt.gmlg_version,
-                            crate::VERSION
-                        ),
-                    ));
-                }
-                mt.validate()
-                    .map_err(|why| bad(path, format!("the gmlg metadata record: {why}")))?;
-                meta = Some(mt);
-            }
+            Record::Metadata(m) if m.name == METADATA_NAME => meta = Some(meta_of(path, &m)?),
             Record::Channel(c) => {
                 channels.insert(c.id, c.topic.clone());
                 topics.entry(c.topic).or_insert(0);
@@ -235,6 +193,58 @@ pub fn read(path: &Path, allow_truncated: bool) -> Result<Recording, GmlgError> 
         file_bytes: len,
         truncated,
     })
+}
+
+/// Open a recording: the file, its length and its last 8 bytes; refused unless it is a file
+/// that starts with the MCAP magic bytes.
+fn open(path: &Path) -> Result<(std::fs::File, u64, Vec<u8>), GmlgError> {
+    let io = |e| GmlgError::io(format!("reading {}", path.display()), e);
+    if !path.exists() {
+        return Err(GmlgError::input(path, "no such file"));
+    }
+    if path.is_dir() {
+        return Err(GmlgError::input(path, "a directory, not a recording"));
+    }
+    let mut file = std::fs::File::open(path).map_err(io)?;
+    let len = file.metadata().map_err(io)?.len();
+    let (head, tail) = ends(&mut file, len).map_err(io)?;
+    if head != mcap::MAGIC {
+        return Err(bad(
+            path,
+            "not an MCAP file (it does not start with the MCAP magic bytes)",
+        ));
+    }
+    Ok((file, len, tail))
+}
+
+/// The gmlg metadata record's content, checked (magic, schema version, every field).
+fn meta_of(path: &Path, m: &mcap::records::Metadata) -> Result<Meta, GmlgError> {
+    let j = m
+        .metadata
+        .get("json")
+        .ok_or_else(|| bad(path, "the gmlg metadata record has no `json` entry"))?;
+    let mt: Meta =
+        serde_json::from_str(j).map_err(|e| bad(path, format!("the gmlg metadata record: {e}")))?;
+    if mt.magic != MAGIC {
+        return Err(bad(
+            path,
+            format!("metadata magic {:?} is not {MAGIC:?}", mt.magic),
+        ));
+    }
+    if mt.schema_version > SCHEMA_VERSION {
+        return Err(bad(
+            path,
+            format!(
+                "recorded with schema version {} by gmlg {}; this gmlg {} reads versions up to {SCHEMA_VERSION}: update gmlg",
+                mt.schema_version,
+                mt.gmlg_version,
+                crate::VERSION
+            ),
+        ));
+    }
+    mt.validate()
+        .map_err(|why| bad(path, format!("the gmlg metadata record: {why}")))?;
+    Ok(mt)
 }
 
 /// Largest record (or decompressed chunk) accepted: a damaged length field must give an
