@@ -738,7 +738,10 @@ fn inputs(t: &mut Table, i: &Inputs) {
                 &missing,
                 "no such directory (a sweep directory is made by `gmlg sweep plan`)",
             ),
-            (&file, "no such directory"),
+            (
+                &file,
+                "a file, not a directory (a sweep directory is made by `gmlg sweep plan`)",
+            ),
             (&empty, "manifest.jsonl: cannot read the manifest"),
             (&i.p("badplan"), "manifest.jsonl:1: not a gmlg sweep header"),
             (

@@ -148,9 +148,14 @@ impl Sweep {
     pub fn load(dir: &Path) -> Result<Sweep, GmlgError> {
         let path = dir.join(MANIFEST);
         if !dir.is_dir() {
+            let what = if dir.exists() {
+                "a file, not a directory"
+            } else {
+                "no such directory"
+            };
             return Err(GmlgError::input(
                 dir,
-                "no such directory (a sweep directory is made by `gmlg sweep plan`)",
+                format!("{what} (a sweep directory is made by `gmlg sweep plan`)"),
             ));
         }
         let text = std::fs::read_to_string(&path).map_err(|e| {
