@@ -33,7 +33,8 @@ fn proc_kb(path: &str, key: &str) -> Option<u64> {
     Some(kb * 1024)
 }
 
-/// This process's cgroup directory under /sys/fs/cgroup (v2), or its memory controller's (v1).
+/// What this process's cgroup still allows: its memory limit less its usage (v2, or the v1
+/// memory controller); None without a limit.
 fn cgroup_left() -> Option<u64> {
     let text = std::fs::read_to_string("/proc/self/cgroup").ok()?;
     for line in text.lines() {

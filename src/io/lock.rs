@@ -2,8 +2,8 @@
 //! (`tasks/NNNN.lock`). A lock is created exclusively and holds its owner ([`LockInfo`]: pid,
 //! host, Slurm job); it is refused to a second owner, `--force` or not, while the first lives.
 //! A lock left by a killed process of this host names a pid that is gone: it is stale and taken
-//! over. A lock of another host (a shared file system) is taken as live: its pid says nothing
-//! here.
+//! over. A lock of another host (a shared file system) is taken as live (its pid says nothing
+//! here) unless it names a Slurm job that `squeue` no longer lists.
 
 use crate::error::{GmlgError, OutputProblem};
 use std::io::Write;
@@ -41,9 +41,24 @@ impl LockInfo {
         }
     }
 
-    /// Whether the holder still runs: by pid on this host; assumed so on another host.
+    /// Whether the holder still runs: by pid on this host, by `squeue` for a Slurm job on
+    /// another host, assumed so otherwise.
     pub fn live(&self) -> bool {
-        self.host != hostname() || pid_alive(self.pid)
+        if self.host == hostname() {
+            return pid_alive(self.pid);
+        }
+        match &self.slurm_job {
+            Some(j) => match std::process::Command::new("squeue")
+                .args(["-h", "-j", j, "-o", "%T"])
+                .output()
+            {
+                Ok(o) => {
+                    o.status.success() && !String::from_utf8_lossy(&o.stdout).trim().is_empty()
+                }
+                Err(_) => true,
+            },
+            None => true,
+        }
     }
 
     /// The holder recorded in the lock file `path`, if it is readable.
@@ -216,8 +231,9 @@ mod tests {
         let again = DirLock::acquire(&d).unwrap();
         assert_eq!(holder(&d).map(|l| l.pid), Some(std::process::id()));
         drop(again);
-        // The same pid on another host says nothing about this host: live.
+        // The same pid on another host (no Slurm job to ask about) says nothing here: live.
         dead.host = format!("{}-elsewhere", hostname());
+        dead.slurm_job = None;
         std::fs::write(d.join(LOCK), serde_json::to_string(&dead).unwrap()).unwrap();
         let e = DirLock::acquire(&d).unwrap_err().to_string();
         assert!(e.contains("-elsewhere"), "{e}");
