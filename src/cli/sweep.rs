@@ -462,16 +462,18 @@ fn status_cmd(dir: &Path, json: bool) -> Result<ExitCode> {
         count("running"),
         count("missing"),
         count("failed"),
-        match count("foreign") {
-            0 => String::new(),
-            k => format!(", {k} with output of another sweep"),
-        } + &match count("damaged") {
-            0 => String::new(),
-            k => format!(", {k} damaged (to be rerun)"),
-        } + &match count("interrupted") {
-            0 => String::new(),
-            k => format!(", {k} interrupted (the next run continues their checkpoints)"),
-        }
+        [
+            ("foreign", "with output of another sweep"),
+            ("damaged", "damaged (to be rerun)"),
+            (
+                "interrupted",
+                "interrupted (the next run continues their checkpoints)"
+            ),
+        ]
+        .iter()
+        .filter(|(name, _)| count(name) > 0)
+        .map(|(name, what)| format!(", {} {what}", count(name)))
+        .collect::<String>()
     );
     Ok(ExitCode::SUCCESS)
 }

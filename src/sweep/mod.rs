@@ -294,7 +294,7 @@ impl Sweep {
         }
         for (name, want) in &m.files {
             let p = d.join(name);
-            let got = std::fs::read(&p).map(|b| run::FileSum::of(&b));
+            let got = run::FileSum::of_file(&p);
             let why = match got {
                 Err(e) => format!("{}: {e}", p.display()),
                 Ok(g) if g.bytes != want.bytes => format!(
@@ -343,36 +343,13 @@ impl Sweep {
                             "pid {p}, writing tasks/{n:04}.tmp-{p}"
                         ));
                     }
-                    if let Some(p) = tmp.get(&n).and_then(|v| {
-                        v.iter().find(|&&p| {
-                            self.dir
-                                .join(format!("tasks/{n:04}.tmp-{p}"))
-                                .join(crate::experiments::checkpoint::CHECKPOINT)
-                                .is_file()
-                        })
-                    }) {
-                        let dir = self.dir.join(format!("tasks/{n:04}.tmp-{p}"));
-                        let at = match crate::experiments::checkpoint::read_checkpoint(&dir) {
-                            Ok(c) => {
-                                let st: Option<crate::experiments::driver::DriverState> =
-                                    serde_json::from_value(c.driver).ok();
-                                match st {
-                                    Some(s) if s.warming => {
-                                        format!(" in its warm-up (grain {})", s.warmup_grains)
-                                    }
-                                    Some(s) => format!(
-                                        " at grain {} of {}",
-                                        s.measured,
-                                        self.tasks[n].grains()
-                                    ),
-                                    None => String::new(),
-                                }
-                            }
-                            Err(_) => " (damaged: the next run starts again)".into(),
-                        };
-                        return TaskState::Interrupted(format!(
-                            "checkpoint{at} in tasks/{n:04}.tmp-{p}; the next run continues it"
-                        ));
+                    if let Some(at) = tmp
+                        .get(&n)
+                        .into_iter()
+                        .flatten()
+                        .find_map(|&p| self.interrupted(n, p))
+                    {
+                        return TaskState::Interrupted(at);
                     }
                     match read_json_opt::<FailedMarker>(&self.failed_path(n)) {
                         Some(f) if f.sweep_id == self.header.sweep_id => TaskState::Failed(f.error),
@@ -381,6 +358,32 @@ impl Sweep {
                 }
             })
             .collect()
+    }
+
+    /// Where the checkpoint an interrupted attempt (pid `pid`) at task `n` left stands, if it
+    /// left one.
+    fn interrupted(&self, n: usize, pid: u32) -> Option<String> {
+        let rel = format!("tasks/{n:04}.tmp-{pid}");
+        let dir = self.dir.join(&rel);
+        if !dir
+            .join(crate::experiments::checkpoint::CHECKPOINT)
+            .is_file()
+        {
+            return None;
+        }
+        let at = match crate::experiments::checkpoint::read_checkpoint(&dir) {
+            Err(_) => " (damaged: the next run starts again)".to_string(),
+            Ok(c) => {
+                match serde_json::from_value::<crate::experiments::driver::DriverState>(c.driver) {
+                    Ok(s) if s.warming => format!(" in its warm-up (grain {})", s.warmup_grains),
+                    Ok(s) => format!(" at grain {} of {}", s.measured, self.tasks[n].grains()),
+                    Err(_) => String::new(),
+                }
+            }
+        };
+        Some(format!(
+            "checkpoint{at} in {rel}; the next run continues it"
+        ))
     }
 
     /// Refuse output of another sweep anywhere in `tasks/`.

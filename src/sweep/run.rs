@@ -54,6 +54,11 @@ impl FileSum {
             fnv: format!("{:016x}", crate::ruleset::tables::fnv1a(bytes)),
         }
     }
+
+    /// The sum of the file at `path`.
+    pub fn of_file(path: &Path) -> std::io::Result<FileSum> {
+        std::fs::read(path).map(|b| FileSum::of(&b))
+    }
 }
 
 /// The sums of every file in a finished task directory (`done.json` aside).
@@ -66,8 +71,7 @@ fn file_sums(dir: &Path) -> Result<std::collections::BTreeMap<String, FileSum>, 
         if name == DONE || !e.file_type().map_err(io)?.is_file() {
             continue;
         }
-        let b = std::fs::read(e.path()).map_err(io)?;
-        out.insert(name, FileSum::of(&b));
+        out.insert(name, FileSum::of_file(&e.path()).map_err(io)?);
     }
     Ok(out)
 }
@@ -238,14 +242,12 @@ impl Sweep {
         let Ok(rd) = std::fs::read_dir(tasks) else {
             return Ok(None);
         };
-        let task = &self.tasks[n];
+        let (cfg, params) = (self.tasks[n].pile_config(), self.tasks[n].params());
+        let ours = |c: &Checkpoint| Some(&c.cfg) == cfg.as_ref() && c.params == params;
         for e in rd.flatten() {
             if !e.file_name().to_string_lossy().starts_with(prefix) {
                 continue;
             }
-            let ours = |c: &Checkpoint| {
-                Some(&c.cfg) == task.pile_config().as_ref() && c.params == task.params()
-            };
             match read_checkpoint(&e.path()) {
                 Ok(c) if resume.is_none() && ours(&c) => {
                     if e.path() != tmp {
