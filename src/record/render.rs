@@ -71,12 +71,9 @@ pub fn render(w: &World, scale: u32) -> Image {
 
 /// Size in pixels of the picture of a `width`×`height` lattice.
 pub fn image_size(width: usize, height: usize, scale: u32) -> (u32, u32) {
-    let s = scale.max(2) as f64;
-    let xs = 3f64.sqrt() / 2.0;
-    (
-        ((width as f64 - 1.0) * xs * s + s).ceil() as u32,
-        ((height as f64 - 0.5) * s + s).ceil() as u32,
-    )
+    let (w, h) = image_size_u64(width, height, scale);
+    let side = |x: u64| u32::try_from(x).unwrap_or(u32::MAX);
+    (side(w), side(h))
 }
 
 /// The largest picture side the run pictures (`pile.png`, `silo.png`) are drawn at.
