@@ -78,6 +78,24 @@ fn rules_check_show_dump_diff_audit() {
         out2.lines().next(),
         gmlg(&["rules", "show", "0b1001"]).1.lines().next()
     );
+    // A bond input on a perched node names the case that claims it.
+    let perched = common::rule_set(
+        "cli-rules-perched",
+        &[("bond.rules", "bond-perched-sets-off.rules")],
+    );
+    let show_bond = |extra: &[&str]| {
+        let mut a = vec!["rules", "show", "M R", "--family", "bond", "--rules"];
+        a.push(perched.to_str().unwrap());
+        a.extend_from_slice(extra);
+        gmlg(&a)
+    };
+    let (c, out, err) = show_bond(&["--perched-y"]);
+    assert_eq!(c, 0, "{err}");
+    assert!(out.contains("case set_off_perched at"), "{out}");
+    assert_eq!(out, show_bond(&["--perched-y", "--bulk-y"]).1);
+    let (_, out, _) = show_bond(&["--bulk-y"]);
+    assert!(out.contains("case set_off at"), "{out}");
+    let _ = std::fs::remove_dir_all(perched);
     // The dump has one row per (input, outcome).
     let (c, out, _) = gmlg(&["rules", "dump", "--format", "csv", "--family", "bond"]);
     assert_eq!(c, 0);
@@ -103,7 +121,7 @@ fn rules_check_show_dump_diff_audit() {
         dir.to_str().unwrap(),
     ]);
     assert_eq!(c, 0, "{err}");
-    assert!(out.trim_end().ends_with("4 input(s) differ"), "{out}");
+    assert!(out.trim_end().ends_with("9 input(s) differ"), "{out}");
     let (c, out, _) = gmlg(&["rules", "audit", "--rules", base.to_str().unwrap()]);
     assert_eq!(c, 0);
     assert!(out.contains("set_off"), "{out}");

@@ -296,7 +296,8 @@ fn tables_footprint_is_pinned() {
         64 * 128 * t.friction.n_ctx as usize
     );
     assert_eq!(t.gravity.entries.len(), 64 * 128 * 8);
-    assert_eq!(t.bond.entries.len(), 48);
+    // X side (3) × Y side (4) × the kinds of X and Y (loose, bulk, perched).
+    assert_eq!(t.bond.entries.len(), 3 * 4 * 3 * 3);
     assert_eq!(t.support.entries.len(), 1024);
     let bytes = t.to_bytes().len();
     assert!(bytes < 1 << 20, "tables grew to {bytes} bytes");
@@ -610,5 +611,73 @@ fn avx512_support_sweep_gives_the_scalar_values_on_stacks() {
             diff.map(|k| (k / ht, k % ht))
         );
         assert_eq!(lv, ls);
+    }
+}
+
+/// Bond rules may tell a perched node (bulk on the node below and one lower diagonal) from
+/// other bulk: on a closed floor, a perched grain at (3, 1) holds a rest particle on its upper
+/// half-bond and a grain above heads down at it. With the base rules at p_mu = 1 the mover
+/// stops against it (R R); with a rule that sets a perched node's rest particle off, the rest
+/// particle leaves as a mover (R A), in the scalar and the vector bond passes alike.
+#[test]
+fn a_bond_rule_on_perched_nodes_acts_on_perches_only() {
+    let params = Params {
+        p_k: 0.5,
+        p_mu: 1.0,
+        p_g: 0.0,
+    };
+    let set = |name: &str, bond: &str| {
+        let d = common::rule_set(
+            name,
+            &[
+                ("support.rules", "support-certain-perch.rules"),
+                ("bond.rules", bond),
+            ],
+        );
+        let r = Rules::from_dir(&d, params).unwrap();
+        let _ = std::fs::remove_dir_all(d);
+        r
+    };
+    let same = set("perched-same", "bond-perched-same.rules");
+    let sets_off = set("perched-sets-off", "bond-perched-sets-off.rules");
+    // Y holds a rest particle on its half-bond N (bit 0); X above it a mover heading S (bit 3).
+    let run = |rules: &Rules, y: (usize, usize), simd: bool| {
+        let mut w = World::new(10, 6, false).unwrap();
+        for i in 0..10 {
+            w.set_solid(i, 0);
+        }
+        w.set_state(4, 1, NodeState::new(1 << 6, 0));
+        w.set_state(3, 1, NodeState::new(1 << 6, 0));
+        w.set_state(y.0, y.1, NodeState::new(0, 1));
+        let x = w.neighbour(y.0, y.1, 0).unwrap();
+        w.set_state(x.0, x.1, NodeState::new(1 << 3, 0));
+        let mut stepper = Stepper::default();
+        stepper.simd = simd;
+        stepper.step(&mut w, rules, 1);
+        (w.state(y.0, y.1), w.state(x.0, x.1))
+    };
+    for simd in [false, true] {
+        // The perch: (3, 1) rests on the floor and on (4, 1), its other diagonal is open.
+        let (y, x) = run(&same, (3, 1), simd);
+        assert_eq!(
+            (y.node, y.hb, x.node, x.hb),
+            (0, 1, 0, 1 << 3),
+            "{y:?} {x:?}"
+        );
+        let (y, x) = run(&sets_off, (3, 1), simd);
+        assert_eq!(
+            (y.node, y.hb, x.node, x.hb),
+            (1 << 3, 0, 0, 1 << 3),
+            "{y:?} {x:?}"
+        );
+        // (4, 1) rests on the floor alone: bulk, not perched; both rule sets stop the mover.
+        for r in [&same, &sets_off] {
+            let (y, x) = run(r, (4, 1), simd);
+            assert_eq!(
+                (y.node, y.hb, x.node, x.hb),
+                (0, 1, 0, 1 << 3),
+                "{y:?} {x:?}"
+            );
+        }
     }
 }

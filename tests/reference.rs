@@ -455,7 +455,8 @@ fn gravity_table_matches_principles() {
 fn bond_table_matches_model() {
     let set = gmlg::engine::builtin::tables();
     for i in 0..BOND_INPUTS {
-        let (xs, ys, bx, by) = bond_from_index(i);
+        let (xs, ys, kx, ky) = bond_from_index(i);
+        let (bx, by) = (kx != 0, ky != 0);
         for x in POINTS {
             let (pk, pmu) = (x[0], x[1]);
             let mut want = Dist::new();
@@ -621,10 +622,10 @@ fn the_named_bond_deviation_is_what_the_rules_say() {
     let set = gmlg::engine::builtin::tables();
     for x in POINTS {
         let s = x[0] * x[2];
-        let d = table_dist(set, &set.bond, bond_index(SIDE_M, SIDE_R, false, true), x).unwrap();
+        let d = table_dist(set, &set.bond, bond_index(SIDE_M, SIDE_R, 0, 1), x).unwrap();
         assert!((d[&bond_out(SIDE_R, SIDE_R, false, false)] - (1.0 - s)).abs() < 1e-12);
         assert!((d[&bond_out(SIDE_R, SIDE_A, false, true)] - s).abs() < 1e-12);
-        let d = table_dist(set, &set.bond, bond_index(SIDE_R, SIDE_M, true, false), x).unwrap();
+        let d = table_dist(set, &set.bond, bond_index(SIDE_R, SIDE_M, 1, 0), x).unwrap();
         assert!((d[&bond_out(SIDE_A, SIDE_R, true, false)] - s).abs() < 1e-12);
     }
 }
@@ -633,12 +634,12 @@ fn the_named_bond_deviation_is_what_the_rules_say() {
 fn the_named_exchange_deviation_is_what_the_rules_say() {
     let set = gmlg::engine::builtin::tables();
     for x in POINTS {
-        for bx in [false, true] {
-            let d = table_dist(set, &set.bond, bond_index(SIDE_M, SIDE_R, bx, false), x).unwrap();
+        for bx in 0..N_BOND_KINDS as u8 {
+            let d = table_dist(set, &set.bond, bond_index(SIDE_M, SIDE_R, bx, 0), x).unwrap();
             assert_eq!(d.len(), 2, "{d:?}");
             assert!((d[&bond_out(SIDE_R, SIDE_A, false, false)] - x[0]).abs() < 1e-12);
             assert!((d[&bond_out(SIDE_R, SIDE_R, false, false)] - (1.0 - x[0])).abs() < 1e-12);
-            let d = table_dist(set, &set.bond, bond_index(SIDE_R, SIDE_M, false, bx), x).unwrap();
+            let d = table_dist(set, &set.bond, bond_index(SIDE_R, SIDE_M, 0, bx), x).unwrap();
             assert!((d[&bond_out(SIDE_A, SIDE_R, false, false)] - x[0]).abs() < 1e-12);
         }
     }

@@ -77,6 +77,13 @@ support family it is 'SE S SW' classes (none solid bulk fbulk perched fperched),
         /// Bond family: Y's node is bulk.
         #[arg(long)]
         bulk_y: bool,
+        /// Bond family: X's node is perched (bulk on the node below and one lower diagonal;
+        /// implies --bulk-x).
+        #[arg(long)]
+        perched_x: bool,
+        /// Bond family: Y's node is perched (implies --bulk-y).
+        #[arg(long)]
+        perched_y: bool,
         /// Support family: the node was fluidized in the last update.
         #[arg(long)]
         fluidized: bool,
@@ -271,6 +278,8 @@ pub fn run(c: RulesCmd) -> Result<ExitCode> {
             context,
             bulk_x,
             bulk_y,
+            perched_x,
+            perched_y,
             fluidized,
             params,
             rules,
@@ -282,6 +291,8 @@ pub fn run(c: RulesCmd) -> Result<ExitCode> {
                 context,
                 bulk_x,
                 bulk_y,
+                perched_x,
+                perched_y,
                 fluidized,
             },
             &params,
@@ -363,6 +374,8 @@ struct ShowInput {
     context: u8,
     bulk_x: bool,
     bulk_y: bool,
+    perched_x: bool,
+    perched_y: bool,
     fluidized: bool,
 }
 
@@ -373,8 +386,11 @@ fn show(state: &str, s: ShowInput, params: &ParamArgs, rules: &RulesArg) -> Resu
         context,
         bulk_x,
         bulk_y,
+        perched_x,
+        perched_y,
         fluidized,
     } = s;
+    let kind_of = |bulk: bool, perched: bool| if perched { 2 } else { bulk as u8 };
     let kind = family.kind();
     let dir = rules_or_default(rules.rules.clone())?;
     let c = compile(&dir)?;
@@ -389,7 +405,7 @@ fn show(state: &str, s: ShowInput, params: &ParamArgs, rules: &RulesArg) -> Resu
                 t.get(1).and_then(|s| side(s)),
             ) {
                 (Some(a), Some(b)) if a != SIDE_W && t.len() == 2 => {
-                    bond_index(a, b, bulk_x, bulk_y)
+                    bond_index(a, b, kind_of(bulk_x, perched_x), kind_of(bulk_y, perched_y))
                 }
                 _ => {
                     return Err(usage(format!(

@@ -278,8 +278,8 @@ impl Rules {
     pub fn skip_empty_bonds(&self) -> bool {
         use crate::ruleset::lattice::*;
         [SIDE_EMPTY, SIDE_W].iter().all(|&y| {
-            [false, true].iter().all(|&bx| {
-                [false, true].iter().all(|&by| {
+            (0..N_BOND_KINDS as u8).all(|bx| {
+                (0..N_BOND_KINDS as u8).all(|by| {
                     let e = self.bond.entries[bond_index(SIDE_EMPTY, y, bx, by)];
                     e & DET != 0 && (e & !DET) == bond_out(SIDE_EMPTY, y, false, false)
                 })

@@ -238,7 +238,8 @@ pub fn principle(kind: FamilyKind, i: usize) -> Option<Vec<(u32, Poly)>> {
             }
         }
         FamilyKind::Bond => {
-            let (x, y, bx, by) = bond_from_index(i);
+            let (x, y, kx, ky) = bond_from_index(i);
+            let (bx, by) = (kx != 0, ky != 0);
             let mut put =
                 |a: u8, b: u8, fx: bool, fy: bool, p: Poly| out.push((bond_out(a, b, fx, fy), p));
             let q = one.sub(&pmu).ok()?;

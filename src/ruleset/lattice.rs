@@ -235,17 +235,24 @@ pub const SIDE_R: u8 = 2;
 pub const SIDE_W: u8 = 3;
 pub const SIDE_A: u8 = 1;
 
-/// Bond table input index: X side (0..3, never W), Y side (0..4), bulk(X), bulk(Y).
-pub fn bond_index(x: u8, y: u8, bx: bool, by: bool) -> usize {
-    x as usize + 3 * (y as usize) + 12 * (bx as usize) + 24 * (by as usize)
+/// Node kinds a bond sees at each end, from the support sweep: 0 not bulk, 1 bulk, 2 perched
+/// (bulk resting on the node below and a single lower diagonal). `bulk(X)` is kind ≥ 1.
+pub const BOND_KIND_NAMES: [&str; 3] = ["loose", "bulk", "perched"];
+pub const N_BOND_KINDS: usize = 3;
+
+/// Bond table input index: X side (0..3, never W), Y side (0..4), the kinds of X and Y
+/// (0..3 each, `BOND_KIND_NAMES`).
+pub fn bond_index(x: u8, y: u8, kx: u8, ky: u8) -> usize {
+    x as usize + 3 * (y as usize) + 12 * (kx as usize) + 36 * (ky as usize)
 }
-pub const BOND_INPUTS: usize = 48;
-pub fn bond_from_index(i: usize) -> (u8, u8, bool, bool) {
+pub const BOND_INPUTS: usize = 108;
+/// Inverse of `bond_index`: (X side, Y side, kind of X, kind of Y).
+pub fn bond_from_index(i: usize) -> (u8, u8, u8, u8) {
     (
         (i % 3) as u8,
         ((i / 3) % 4) as u8,
-        (i / 12) % 2 == 1,
-        (i / 24) % 2 == 1,
+        ((i / 12) % 3) as u8,
+        ((i / 36) % 3) as u8,
     )
 }
 /// Bond outcome code: bits 0..1 X side, bits 2..3 Y side, bit 4 fluidize X, bit 5 fluidize Y.

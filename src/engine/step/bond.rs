@@ -259,7 +259,7 @@ fn bond_fast(
     let (nx, hx) = (mid_n[x], mid_h[x]);
     // Movers, and rest particles on half-bonds without a mover.
     let (mx, rx) = (nx & MOVERS, hx & !nx & MOVERS);
-    let bx = 12 * (bulk[x] & B_BULK != 0) as usize;
+    let bx = 12 * (bulk[x] & B_BULK) as usize;
     let lx = x - base;
     if which & 1 != 0 {
         bond_fast_d::<0>(b, o, rng, x + off[0], base, lx, mx, rx, bx);
@@ -307,7 +307,7 @@ fn bond_fast_d<const D: usize>(
         if xs | ys == 0 && skip_empty && !b.dense {
             return;
         }
-        let by = 24 * (bulk[y] & B_BULK != 0) as usize;
+        let by = 36 * (bulk[y] & B_BULK) as usize;
         rules.pick_counted(&rules.bond, xs + 3 * ys + bx + by, rng, &mut o.counts)
     } else {
         if xs == 0 && skip_empty {
@@ -351,7 +351,7 @@ fn bond_general(b: &BondIn, o: &mut TileOut, rng: &mut Stream, i: usize, j: usiz
         }
         let code = rules.pick_counted(
             t,
-            bond_index(zs, SIDE_W, bulk[k] & B_BULK != 0, false),
+            bond_index(zs, SIDE_W, bulk[k] & B_BULK, 0),
             rng,
             &mut o.counts,
         );
@@ -390,7 +390,7 @@ fn bond_general(b: &BondIn, o: &mut TileOut, rng: &mut Stream, i: usize, j: usiz
                     }
                     let code = rules.pick_counted(
                         t,
-                        bond_index(xs, ys, bulk[x] & B_BULK != 0, bulk[y] & B_BULK != 0),
+                        bond_index(xs, ys, bulk[x] & B_BULK, bulk[y] & B_BULK),
                         rng,
                         &mut o.counts,
                     );

@@ -140,9 +140,23 @@ pub(super) const DRAWS: u8 = 0x80;
 #[cfg(target_arch = "x86_64")]
 impl BondTables {
     pub(super) fn new(bond: &crate::engine::rules::Lookup) -> BondTables {
+        // The vector pass indexes xs + 3·ys + 12·bulk(X) + 24·bulk(Y) (a bulk bit, not the
+        // kind): an entry is certain there only when every kind its bulk bit stands for (bulk
+        // and perched) has the same certain outcome; otherwise the bond takes the scalar path,
+        // which reads the full table.
         let mut code = [DRAWS; 64];
-        for (c, &e) in code.iter_mut().zip(&bond.entries) {
-            if e & DET != 0 && e != INVALID {
+        for (i, c) in code.iter_mut().enumerate().take(48) {
+            let (xs, ys, bx, by) = (i % 3, (i / 3) % 4, (i / 12) % 2, i / 24);
+            let kinds = |b: usize| if b == 0 { 0..1u8 } else { 1..3u8 };
+            let mut one = None;
+            let mut agree = true;
+            for kx in kinds(bx) {
+                for ky in kinds(by) {
+                    let e = bond.entries[bond_index(xs as u8, ys as u8, kx, ky)];
+                    agree &= e & DET != 0 && e != INVALID && *one.get_or_insert(e) == e;
+                }
+            }
+            if agree && let Some(e) = one {
                 *c = (e & 63) as u8;
             }
         }

@@ -8,13 +8,18 @@ use crate::ruleset::parse::FamilyKind;
 pub fn describe_input(kind: FamilyKind, input: usize, ctx: u8, ctx_bits: &[u8]) -> String {
     match kind {
         FamilyKind::Bond => {
-            let (x, y, bx, by) = bond_from_index(input);
+            let (x, y, kx, ky) = bond_from_index(input);
+            let kind = |k: u8, side: &str| match k {
+                0 => String::new(),
+                1 => format!(" bulk({side})"),
+                _ => format!(" perched({side})"),
+            };
             format!(
                 "{} {}{}{}",
                 BOND_IN_NAMES[x as usize],
                 BOND_IN_NAMES[y as usize],
-                if bx { " bulk(X)" } else { "" },
-                if by { " bulk(Y)" } else { "" }
+                kind(kx, "X"),
+                kind(ky, "Y")
             )
         }
         FamilyKind::Support => {

@@ -161,11 +161,11 @@ fn matches(p: &Pattern, input: usize, ctx: u8) -> bool {
                 && n.rest.is_none_or(|(c, k)| c.test(s.rest(), k))
         }
         Pattern::Bond(b) => {
-            let (x, y, bx, by) = bond_from_index(input);
+            let (x, y, kx, ky) = bond_from_index(input);
             b.x & (1 << x) != 0
                 && b.y & (1 << y) != 0
-                && b.bx.is_none_or(|v| v == bx)
-                && b.by.is_none_or(|v| v == by)
+                && b.kx & (1 << kx) != 0
+                && b.ky & (1 << ky) != 0
         }
         Pattern::Support(sp) => {
             let Some((fluid, se, s, sw)) = support_from_index(input) else {

@@ -83,8 +83,8 @@ pub(super) fn sym_pattern(kind: FamilyKind, g: Sym, p: &Pattern) -> Pattern {
         Pattern::Bond(b) if g.mirror => Pattern::Bond(BondPattern {
             x: b.y & !(1 << SIDE_W),
             y: b.x,
-            bx: b.by,
-            by: b.bx,
+            kx: b.ky,
+            ky: b.kx,
         }),
         Pattern::Support(s) if g.mirror && kind == FamilyKind::Support => {
             Pattern::Support(SupportPattern {

@@ -155,8 +155,10 @@ pub struct BondPattern {
     /// Allowed X sides (bit per SIDE_* value) and Y sides.
     pub x: u8,
     pub y: u8,
-    pub bx: Option<bool>,
-    pub by: Option<bool>,
+    /// Allowed kinds (bit per `lattice::BOND_KIND_NAMES` index) of X and Y: `bulk(X)` allows
+    /// bulk and perched, `perched(X)` perched only, `!` the complement.
+    pub kx: u8,
+    pub ky: u8,
 }
 
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -192,8 +194,8 @@ impl Pattern {
             FamilyKind::Bond => Pattern::Bond(BondPattern {
                 x: 7,
                 y: 15,
-                bx: None,
-                by: None,
+                kx: 7,
+                ky: 7,
             }),
             FamilyKind::Support => Pattern::Support(SupportPattern::ANY),
             _ => Pattern::Node(NodePattern::default()),

@@ -107,20 +107,28 @@ impl Parser {
         let mut p = BondPattern {
             x: 0,
             y: 0,
-            bx: None,
-            by: None,
+            kx: 7,
+            ky: 7,
         };
         for t in toks {
             let s = t.text.as_str();
             let (neg, body) = s.strip_prefix('!').map_or((false, s), |b| (true, b));
             match body {
-                "bulk(X)" => p.bx = Some(!neg),
-                "bulk(Y)" => p.by = Some(!neg),
+                // Kind bits: 1 loose, 2 bulk, 4 perched (a perched node is bulk).
+                "bulk(X)" | "bulk(Y)" | "perched(X)" | "perched(Y)" => {
+                    let set = if body.starts_with("bulk") { 6 } else { 4 };
+                    let allow = if neg { 7 & !set } else { set };
+                    if body.ends_with("(X)") {
+                        p.kx &= allow;
+                    } else {
+                        p.ky &= allow;
+                    }
+                }
                 _ if neg => {
                     return Err(self.e(
                         t.col,
                         format!(
-                            "unknown condition '{s}' (known: bulk(X), bulk(Y), with optional !)"
+                            "unknown condition '{s}' (known: bulk(X), bulk(Y), perched(X), perched(Y), with optional !)"
                         ),
                     ));
                 }
