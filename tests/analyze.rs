@@ -373,6 +373,12 @@ fn the_avalanche_picture_counts_spills_big_events_singles_and_holes() {
         p.spill_lifetime_median,
         Some(quantile(&[12.0, 14.0, 17.0, 11.0], 0.5))
     );
+    // p(T)'s parts: the 14 singles, the 2 events with several movers and no outflow (a's
+    // grains 3 and 9), the 4 spills, each with its own lifetime.
+    let [lone, several, spilling] = picture::lifetime_parts(&g);
+    assert_eq!((lone.len(), several.len(), spilling.len()), (14, 2, 4));
+    assert_eq!(several, vec![13.0, 19.0]);
+    assert_eq!(spilling, vec![12.0, 14.0, 17.0, 11.0]);
 }
 
 #[test]

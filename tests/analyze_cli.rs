@@ -177,6 +177,39 @@ fn analyze_piles_and_silos() {
         let share = g["single_share"].as_f64().unwrap();
         assert!((share - single as f64 / rows.len() as f64).abs() < 1e-12);
     }
+    // p(T) at the largest L and its parts: lone grains, several movers without outflow,
+    // spilling events; bin by bin the parts add up to p(T) over all grains.
+    let largest = pic
+        .iter()
+        .map(|g| g["size"].as_u64().unwrap())
+        .max()
+        .unwrap();
+    let text = std::fs::read_to_string(rep.join("avalanche_lifetimes.csv")).unwrap();
+    let mut bins: std::collections::BTreeMap<String, [(f64, u64); 4]> = Default::default();
+    for l in text.lines().skip(1) {
+        let f: Vec<&str> = l.split(',').collect();
+        assert_eq!(f[0].parse::<u64>().unwrap(), largest, "{l}");
+        let k = ["all", "lone", "several", "spilling"]
+            .iter()
+            .position(|k| *k == f[2])
+            .unwrap_or_else(|| panic!("unknown kind in {l}"));
+        let e = bins.entry(f[4].to_string()).or_default();
+        e[k] = (f[6].parse().unwrap(), f[7].parse().unwrap());
+    }
+    assert!(bins.len() >= 3, "{text}");
+    let group = pic.iter().find(|g| g["size"] == largest).unwrap();
+    let mut counted = 0;
+    for (lo, [all, lone, several, spilling]) in &bins {
+        let sum = lone.0 + several.0 + spilling.0;
+        assert!(
+            (sum - all.0).abs() <= 1e-9 * all.0,
+            "bin {lo}: {sum} vs {}",
+            all.0
+        );
+        assert_eq!(lone.1 + several.1 + spilling.1, all.1, "bin {lo}");
+        counted += all.1;
+    }
+    assert_eq!(group["grains"], counted);
     // The same run named twice is counted once, with a note.
     let rep3 = t.join("report_twice");
     let (c, out, e) = gmlg(&["analyze", args[1], args[1], "--out", &s(&rep3)]);

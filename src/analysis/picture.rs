@@ -6,7 +6,7 @@
 
 use super::inputs::Group;
 use super::plot::{Kind, Panel, Series, plot, series};
-use super::report::{AnalysisOptions, NO_PILES, Report, at_pmu, pts, scaling_pmu};
+use super::report::{AnalysisOptions, NO_PILES, Report, at_pmu, density_rows, pts, scaling_pmu};
 use super::stats::{log_density, mean, quantile};
 use crate::error::GmlgError;
 use serde::Serialize;
@@ -22,7 +22,7 @@ pub const HOLE_BINS_PER_DECADE: f64 = 5.0;
 pub const HOLE_QUANTILE: f64 = 0.99;
 
 /// The definitions, as `analysis.json` states them.
-pub const DEFINITIONS: &str = "P(M>0): share of grains whose avalanche released mass through the rim (spread: standard deviation of the per-run shares); big share: share of all outflow carried by events with M >= 5% of the run's mean pile mass; single-grain share: share of grains with peak_movers = 1 and M = 0 (a lone grain settling); holes: empty bins [10^(k/5), 10^((k+1)/5)) holding at least one integer, among the spilling events' M, from the bin of M = 1 to the bin of their 99% quantile; decay exponent k of P(M>0) ~ L^-k: between the smallest and the largest L, and by least squares of ln P on ln L over all sizes";
+pub const DEFINITIONS: &str = "P(M>0): share of grains whose avalanche released mass through the rim (spread: standard deviation of the per-run shares); big share: share of all outflow carried by events with M >= 5% of the run's mean pile mass; single-grain share: share of grains with peak_movers = 1 and M = 0 (a lone grain settling); parts of p(T) (avalanche_lifetimes.csv, at the largest L): lone = peak_movers <= 1 and M = 0, several = peak_movers >= 2 and M = 0, spilling = M > 0, each part's density over all grains so that the parts add up to p(T); holes: empty bins [10^(k/5), 10^((k+1)/5)) holding at least one integer, among the spilling events' M, from the bin of M = 1 to the bin of their 99% quantile; decay exponent k of P(M>0) ~ L^-k: between the smallest and the largest L, and by least squares of ln P on ln L over all sizes";
 
 /// The avalanche picture of one (L, p_mu).
 #[derive(Clone, Debug, Serialize)]
@@ -194,10 +194,45 @@ pub fn outflow_by_size(g: &Group) -> Vec<(f64, f64)> {
     out
 }
 
+/// The densities of the parts of p(T) at the largest L (`L,p_mu,kind,x,lo,hi,density,count`, x = T;
+/// kind `all`, `lone`, `several`, `spilling`; each part's density is over all grains).
+pub const PARTS_CSV: &str = "avalanche_lifetimes.csv";
+
+/// The three kinds of event p(T) is made of, in the order of [`lifetime_parts`]: the name in
+/// `avalanche_lifetimes.csv` and the plot, and what it means.
+pub const EVENT_KINDS: [(&str, &str); 3] = [
+    ("lone", "a lone grain settling: one mover at most, M = 0"),
+    ("several", "several movers at once, nothing spilled"),
+    ("spilling", "M > 0"),
+];
+
+/// The lifetimes of a group's grains split by [`EVENT_KINDS`]: lone grains settling (peak
+/// movers ≤ 1 and M = 0, the single-grain share), events with several movers that spill
+/// nothing, and spilling events. Each kind's density times its share of the grains is its
+/// part of p(T) over all grains, so the parts add up to p(T) bin by bin: a p(T) that bends
+/// shows which kind of event makes each stretch.
+pub fn lifetime_parts(g: &Group) -> [Vec<f64>; 3] {
+    let mut parts: [Vec<f64>; 3] = Default::default();
+    for r in &g.runs {
+        for k in 0..r.lifetime.len() {
+            let kind = if r.outflow[k] > 0.0 {
+                2
+            } else if r.peak_movers[k] <= 1.0 {
+                0
+            } else {
+                1
+            };
+            parts[kind].push(r.lifetime[k]);
+        }
+    }
+    parts
+}
+
 /// The avalanche picture of every group: `avalanche_picture.csv`, the `avalanche_picture`
 /// entry of `analysis.json`, and `avalanche_picture.png` (P(M > 0) vs L per p_mu; p(T) of the
-/// spilling events per L and the share of outflow in events of droplet mass ≥ M, at the
-/// p_mu nearest `o.pmu`).
+/// spilling events per L, the share of outflow in events of droplet mass ≥ M, and p(T) at the
+/// largest L split into the parts of [`lifetime_parts`], at the p_mu nearest `o.pmu`, whose
+/// densities are also `avalanche_lifetimes.csv`).
 pub(crate) fn fig_picture(
     rep: &mut Report,
     gs: &[Group],
@@ -269,7 +304,8 @@ pub(crate) fn fig_picture(
         logy: true,
         series: by_pmu,
     }];
-    // Panels 2 and 3 at one p_mu.
+    // Panels 2 to 4 at one p_mu.
+    let mut wrote_parts = false;
     if let Some(pm) = scaling_pmu(gs, o.pmu) {
         let b = o.binning();
         let mut life = vec![];
@@ -311,9 +347,54 @@ pub(crate) fn fig_picture(
             logy: false,
             series: share,
         });
+        // Panel 4: p(T) over all grains at the largest L, and its three parts.
+        if let Some(g) = at_pmu(gs, pm).into_iter().max_by_key(|g| g.size) {
+            let parts = lifetime_parts(g);
+            let n: usize = parts.iter().map(Vec::len).sum();
+            let mut csv = String::from("L,p_mu,kind,x,lo,hi,density,count\n");
+            let mut put = |kind: &str, t: &[f64], share: f64| {
+                let mut d = log_density(t, b);
+                d.density.iter_mut().for_each(|v| *v *= share);
+                density_rows(&mut csv, &format!("{},{pm},{kind}", g.size), &d);
+                pts(&d)
+            };
+            let all: Vec<f64> = parts.concat();
+            let mut series_t = vec![series(
+                "all grains".to_string(),
+                put("all", &all, 1.0),
+                Kind::LinePoints,
+            )];
+            for (k, t) in parts.iter().enumerate() {
+                if !t.is_empty() {
+                    let share = t.len() as f64 / n.max(1) as f64;
+                    let name = EVENT_KINDS[k].0;
+                    series_t.push(series(
+                        format!("{name} ({:.0} %)", 100.0 * share),
+                        put(name, t, share),
+                        Kind::LinePoints,
+                    ));
+                }
+            }
+            rep.csv(PARTS_CSV, &csv)?;
+            wrote_parts = true;
+            panels.push(Panel {
+                title: format!("what p(T) is made of, L = {}, p_mu = {pm}", g.size),
+                xlabel: "T".into(),
+                ylabel: "p(T), parts over all grains".into(),
+                logx: true,
+                logy: true,
+                series: series_t,
+            });
+        }
     }
     let n = panels.len();
     plot(&rep.png(&format!("{fig}.png")), &panels, 1, n)?;
-    rep.done(fig, &[&format!("{fig}.csv")], &format!("{fig}.png"));
+    let own = format!("{fig}.csv");
+    let written: &[&str] = if wrote_parts {
+        &[&own, PARTS_CSV]
+    } else {
+        &[&own]
+    };
+    rep.done(fig, written, &format!("{fig}.png"));
     Ok(())
 }
