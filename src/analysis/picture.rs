@@ -4,7 +4,7 @@
 //! the lifetimes of the events that spill. A pile whose grains stick at the summit and
 //! releases its mass in rare system-size failures shows here at once, whatever the fits say.
 
-use super::inputs::Group;
+use super::inputs::{Group, PileRun};
 use super::plot::{Kind, Panel, Series, plot, series};
 use super::report::{AnalysisOptions, NO_PILES, Report, at_pmu, density_rows, pts, scaling_pmu};
 use super::stats::{log_density, mean, quantile};
@@ -89,16 +89,18 @@ pub fn picture(g: &Group) -> Picture {
         for k in 0..r.outflow.len() {
             let m = r.outflow[k];
             grains += 1;
-            if m > 0.0 {
-                s += 1;
-                spills.push(m);
-                spill_t.push(r.lifetime[k]);
-                out_all += m;
-                if m >= big {
-                    out_big += m;
+            match event_kind(r, k) {
+                SPILLING => {
+                    s += 1;
+                    spills.push(m);
+                    spill_t.push(r.lifetime[k]);
+                    out_all += m;
+                    if m >= big {
+                        out_big += m;
+                    }
                 }
-            } else if r.peak_movers[k] <= 1.0 {
-                single += 1;
+                LONE => single += 1,
+                _ => {}
             }
         }
         spilling += s;
@@ -198,31 +200,36 @@ pub fn outflow_by_size(g: &Group) -> Vec<(f64, f64)> {
 /// kind `all`, `lone`, `several`, `spilling`; each part's density is over all grains).
 pub const PARTS_CSV: &str = "avalanche_lifetimes.csv";
 
-/// The three kinds of event p(T) is made of, in the order of [`lifetime_parts`]: the name in
-/// `avalanche_lifetimes.csv` and the plot, and what it means.
-pub const EVENT_KINDS: [(&str, &str); 3] = [
-    ("lone", "a lone grain settling: one mover at most, M = 0"),
-    ("several", "several movers at once, nothing spilled"),
-    ("spilling", "M > 0"),
-];
+/// The three kinds of event p(T) is made of, by [`event_kind`]: their names in
+/// `avalanche_lifetimes.csv` and the plot.
+pub const EVENT_KINDS: [&str; 3] = ["lone", "several", "spilling"];
+const LONE: usize = 0;
+const SEVERAL: usize = 1;
+const SPILLING: usize = 2;
 
-/// The lifetimes of a group's grains split by [`EVENT_KINDS`]: lone grains settling (peak
-/// movers ≤ 1 and M = 0, the single-grain share), events with several movers that spill
-/// nothing, and spilling events. Each kind's density times its share of the grains is its
-/// part of p(T) over all grains, so the parts add up to p(T) bin by bin: a p(T) that bends
-/// shows which kind of event makes each stretch.
+/// The kind of grain `k`'s event in run `r` (an index into [`EVENT_KINDS`]): spilling when it
+/// released mass (M > 0); else lone, a grain settling alone (at most one mover at once); else
+/// several movers that spilled nothing.
+fn event_kind(r: &PileRun, k: usize) -> usize {
+    if r.outflow[k] > 0.0 {
+        SPILLING
+    } else if r.peak_movers[k] <= 1.0 {
+        LONE
+    } else {
+        SEVERAL
+    }
+}
+
+/// The lifetimes of a group's grains split by [`event_kind`]: lone grains settling (the
+/// single-grain share), events with several movers that spill nothing, and spilling events.
+/// Each kind's density times its share of the grains is its part of p(T) over all grains, so
+/// the parts add up to p(T) bin by bin: a p(T) that bends shows which kind of event makes each
+/// stretch.
 pub fn lifetime_parts(g: &Group) -> [Vec<f64>; 3] {
     let mut parts: [Vec<f64>; 3] = Default::default();
     for r in &g.runs {
         for k in 0..r.lifetime.len() {
-            let kind = if r.outflow[k] > 0.0 {
-                2
-            } else if r.peak_movers[k] <= 1.0 {
-                0
-            } else {
-                1
-            };
-            parts[kind].push(r.lifetime[k]);
+            parts[event_kind(r, k)].push(r.lifetime[k]);
         }
     }
     parts
@@ -367,7 +374,7 @@ pub(crate) fn fig_picture(
             for (k, t) in parts.iter().enumerate() {
                 if !t.is_empty() {
                     let share = t.len() as f64 / n.max(1) as f64;
-                    let name = EVENT_KINDS[k].0;
+                    let name = EVENT_KINDS[k];
                     series_t.push(series(
                         format!("{name} ({:.0} %)", 100.0 * share),
                         put(name, t, share),

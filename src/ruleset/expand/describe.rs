@@ -11,8 +11,7 @@ pub fn describe_input(kind: FamilyKind, input: usize, ctx: u8, ctx_bits: &[u8]) 
             let (x, y, kx, ky) = bond_from_index(input);
             let kind = |k: u8, side: &str| match k {
                 0 => String::new(),
-                1 => format!(" bulk({side})"),
-                _ => format!(" perched({side})"),
+                _ => format!(" {}({side})", BOND_KIND_NAMES[k as usize]),
             };
             format!(
                 "{} {}{}{}",
