@@ -50,15 +50,15 @@ fn pile_grains(c: &mut Criterion) {
 
 fn lookup(c: &mut Criterion) {
     let rules = Rules::builtin(Params::default()).unwrap();
-    let mut rng = gmlg::engine::rng::stream(1, 0, 0, 0);
+    let key = gmlg::engine::rng::Key::new(1, 0, gmlg::engine::rng::Stage::Node);
     let valid: Vec<usize> = (0..8192)
         .filter(|&i| rules.collision.entries[i] != u32::MAX)
         .collect();
     c.bench_function("collision lookup x1024", |b| {
         b.iter(|| {
             let mut acc = 0u32;
-            for &i in valid.iter().take(1024) {
-                acc ^= rules.pick(&rules.collision, black_box(i), &mut rng);
+            for (c, &i) in valid.iter().take(1024).enumerate() {
+                acc ^= rules.pick(&rules.collision, black_box(i), key, c as u64);
             }
             acc
         })

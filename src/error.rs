@@ -212,6 +212,12 @@ pub enum RecordingProblem {
     /// Recorded by another engine version: exact replay needs the same one.
     #[error("recorded by gmlg {recorded}, this is gmlg {this}: exact replay needs the same engine")]
     OtherEngine { recorded: String, this: String },
+    /// Drawn with another random-number scheme (`engine::rng::RANDOM_SCHEME`): the same
+    /// seed gives other random variables, so the run cannot be re-simulated.
+    #[error(
+        "recorded with random-number scheme {recorded}, this gmlg draws with scheme {this}: the same seed gives other random numbers, so the recording cannot be re-simulated"
+    )]
+    OtherScheme { recorded: u32, this: u32 },
     /// Recorded with another rule set than the one given.
     #[error("recorded with rules {recorded}{}, but the rules given hash to {given}", dir.as_ref().map(|d| if d == "built in" { " (built in)".to_string() } else { format!(" (from {d})") }).unwrap_or_default())]
     OtherRules {

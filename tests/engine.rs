@@ -384,15 +384,15 @@ fn resolved_branch_programs_choose_as_the_table_programs() {
             (&r.set.bond, &r.bond),
             (&r.set.support, &r.support),
         ];
-        let mut rng = gmlg::engine::rng::stream(3, 0, 0, 0);
+        let key = gmlg::engine::rng::Key::new(3, 0, gmlg::engine::rng::Stage::Node);
         let mut checked = 0;
         for (table, lookup) in fams {
             for (idx, &e) in table.entries.iter().enumerate() {
                 if e & DET != 0 {
                     continue;
                 }
-                for _ in 0..20 {
-                    let draw = gmlg::engine::rng::Stream(rng.0.clone()).next_u64();
+                for c in 0..20 {
+                    let draw = key.draw(c);
                     let (hi, lo) = (draw >> 32, draw & 0xffff_ffff);
                     let prog = &table.prog;
                     let mut off = e as usize;
@@ -416,7 +416,7 @@ fn resolved_branch_programs_choose_as_the_table_programs() {
                         let n = (prog[last] >> 16) as u64;
                         prog[last + 1 + ((lo * n) >> 32) as usize]
                     });
-                    assert_eq!(r.pick(lookup, idx, &mut rng), want, "entry {idx}");
+                    assert_eq!(r.pick(lookup, idx, key, c), want, "entry {idx}");
                     checked += 1;
                 }
             }
@@ -680,4 +680,56 @@ fn a_bond_rule_on_perched_nodes_acts_on_perches_only() {
             );
         }
     }
+}
+
+/// The random variables (`engine::rng`): each of the 64 bits of a variable is set half the
+/// time, the 32-bit uniforms the rules compare have mean ½, and neighbouring addresses
+/// (the next counter, the next update, another stage, another seed) are uncorrelated. A key
+/// combined with the counter without a mixing step on either side fails the correlations.
+#[test]
+fn random_variables_are_uniform_and_uncorrelated_across_neighbouring_addresses() {
+    use gmlg::engine::rng::{Key, Stage};
+    let n = 1u64 << 18;
+    let u = |x: u64| (x >> 32) as f64 / 4294967296.0 - 0.5;
+    let corr = |a: &dyn Fn(u64) -> u64, b: &dyn Fn(u64) -> u64| {
+        (0..n).map(|c| u(a(c)) * u(b(c))).sum::<f64>() / n as f64 * 12.0
+    };
+    let k = Key::new(5, 100, Stage::Node);
+    let mut ones = [0u64; 64];
+    let mut mean = 0.0;
+    for c in 0..n {
+        let x = k.draw(c);
+        for (b, o) in ones.iter_mut().enumerate() {
+            *o += (x >> b) & 1;
+        }
+        mean += u(x);
+    }
+    // 6 standard deviations: a sound hash fails none of these by chance.
+    let sd_bit = (n as f64 / 4.0).sqrt();
+    for (b, &o) in ones.iter().enumerate() {
+        assert!(
+            (o as f64 - n as f64 / 2.0).abs() < 6.0 * sd_bit,
+            "bit {b}: {o} of {n}"
+        );
+    }
+    let sd = (1.0 / n as f64).sqrt();
+    assert!(
+        (mean / n as f64).abs() < 6.0 * sd / 12f64.sqrt(),
+        "mean {mean}"
+    );
+    let neighbours: [(&str, Key, u64); 4] = [
+        ("next counter", k, 1),
+        ("next update", Key::new(5, 101, Stage::Node), 0),
+        ("bond stage", Key::new(5, 100, Stage::Bond), 0),
+        ("next seed", Key::new(6, 100, Stage::Node), 0),
+    ];
+    for (what, other, shift) in neighbours {
+        let r = corr(&|c| k.draw(c), &|c| other.draw(c + shift));
+        assert!(r.abs() < 6.0 * sd, "{what}: correlation {r}");
+    }
+    // Distinct counters of one stage never give the same variable (a bijection).
+    let mut seen: Vec<u64> = (0..n).map(|c| k.draw(c)).collect();
+    seen.sort_unstable();
+    seen.dedup();
+    assert_eq!(seen.len() as u64, n);
 }

@@ -409,6 +409,11 @@ fn a_damaged_or_inconsistent_checkpoint_is_refused_with_what_is_wrong_and_nothin
             "the state is damaged",
         ),
         (
+            "a checkpoint drawn with the earlier random-number scheme",
+            seal(Box::new(|c| c.random_scheme = 1)),
+            "made with random-number scheme 1, this gmlg draws with scheme 2",
+        ),
+        (
             "csv_bytes 0",
             seal(Box::new(|c| c.csv_bytes = 0)),
             "not to the checkpoint's",

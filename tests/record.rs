@@ -504,33 +504,22 @@ fn committed_sample_recording_stays_readable() {
     assert_eq!(rec.meta.experiment, "pile");
     assert!(!rec.states.is_empty() && !rec.metrics.is_empty());
     assert!(rec.summary().contains("experiment pile"));
+    // It was drawn with the first random-number scheme (its metadata names none), so it can be
+    // read and rendered but not re-simulated: the refusal names both schemes.
+    assert_eq!(rec.meta.random_scheme, 1);
     let r = Rules::builtin(rec.meta.params).unwrap();
-    match check_replayable(&rec, &r) {
-        // Same engine and rules: the replay must match every recorded hash.
-        Ok(()) => {
-            let sum = replay(
-                p,
-                &rec,
-                &r,
-                &ReplayOptions {
-                    grain: None,
-                    verify: true,
-                },
-                &mut [],
-                &|_, _| {},
-            )
-            .unwrap();
-            assert_eq!(sum.hashes_matched as usize, rec.metrics.len());
-        }
-        // Rules or engine changed since: the refusal says which (the CLI adds how to proceed).
-        Err(e) => assert!(
-            matches!(
-                e,
-                RecordingProblem::OtherRules { .. } | RecordingProblem::OtherEngine { .. }
-            ),
-            "{e}"
+    let e = check_replayable(&rec, &r).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            RecordingProblem::OtherScheme {
+                recorded: 1,
+                this: 2
+            }
         ),
-    }
+        "{e}"
+    );
+    assert!(e.to_string().contains("random-number scheme 1"), "{e}");
 }
 
 #[test]

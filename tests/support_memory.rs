@@ -33,7 +33,9 @@ fn fnv(path: &Path) -> String {
 /// changed once, when a random support outcome without memory began to be drawn from a
 /// number hashed by node (`MEMORY_REDRAW`, so that it can be updated incrementally) instead
 /// of from the update's stream in sweep order: its hash is pinned anew, the same with
-/// active-region and full updates.
+/// active-region and full updates. Both hashes were pinned again when the engine moved to
+/// random-number scheme 2 (`engine::rng`: every variable a function of seed, update, stage
+/// and site), which gives every seed other numbers.
 #[test]
 fn without_memory_runs_are_unchanged() {
     let bounce = ("bond.rules", "bond-wall-bounce.rules");
@@ -68,10 +70,10 @@ fn without_memory_runs_are_unchanged() {
     for (extra, want) in [
         (
             vec!["--rules", round8.to_str().unwrap()],
-            "163672f4276c2916",
+            "b68cea60446dc7c9",
         ),
-        (vec!["--rules", v], "bf7f919d9ad0046a"),
-        (vec!["--rules", v, "--full-updates"], "bf7f919d9ad0046a"),
+        (vec!["--rules", v], "b8600b8fb69b20b3"),
+        (vec!["--rules", v, "--full-updates"], "b8600b8fb69b20b3"),
     ] {
         let o = out.join("run");
         let mut args: Vec<&str> = base.to_vec();

@@ -604,6 +604,33 @@ fn nonsense_manifests_are_reported_by_file_and_line() {
 }
 
 #[test]
+fn a_sweep_planned_under_the_earlier_random_scheme_is_refused_before_any_task_runs() {
+    // A manifest of a gmlg before `random_scheme` existed names none: scheme 1. Its tasks
+    // would draw other random numbers than its done tasks did, so none is run.
+    let base = scratch("scheme");
+    let d = base.join("sweep");
+    plan(&d, "1", "1");
+    let mut l = manifest_lines(&d);
+    let mut h: serde_json::Value = serde_json::from_str(&l[0]).unwrap();
+    assert_eq!(h["random_scheme"], 2, "{h}");
+    h.as_object_mut().unwrap().remove("random_scheme");
+    l[0] = h.to_string();
+    write_lines(&d, &l);
+    for args in [
+        vec!["sweep", "run", s(&d), "--task", "0"],
+        vec!["sweep", "local", s(&d), "--quiet"],
+    ] {
+        let e = fails(&args, 2);
+        assert!(
+            e.contains("planned with random-number scheme 1") && e.contains("draws with scheme 2"),
+            "{e}"
+        );
+    }
+    assert!(!d.join("tasks/0000/grains.csv").exists(), "nothing ran");
+    let _ = std::fs::remove_dir_all(base);
+}
+
+#[test]
 fn output_of_another_sweep_is_refused() {
     let base = scratch("foreign");
     let (a, c) = (base.join("a"), base.join("c"));

@@ -104,7 +104,9 @@ pub fn render(e: &GmlgError, flags: &Flags) -> String {
                 RecordingProblem::OtherRules { .. } => {
                     ": pass --rules DIR with the recorded rule set (or --no-verify to render the recorded frames only)"
                 }
-                RecordingProblem::OtherEngine { .. } | RecordingProblem::Memory => {
+                RecordingProblem::OtherEngine { .. }
+                | RecordingProblem::OtherScheme { .. }
+                | RecordingProblem::Memory => {
                     " (use --no-verify to render the recorded frames only)"
                 }
                 _ => "",

@@ -32,7 +32,7 @@ pub struct GasArgs {
     /// Updates to run.
     #[arg(long, default_value_t = 200)]
     steps: u64,
-    /// Seed of every random stream.
+    /// Seed of every random number (each is a function of seed, update, stage and site).
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Worker threads (results do not depend on it). Default: all cores.

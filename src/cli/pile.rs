@@ -45,7 +45,7 @@ pub struct PileArgs {
     /// Cap K on updates per grain; a grain that hits it is flagged in grains.csv and counted in run.json.
     #[arg(long, default_value_t = 100_000, value_parser = at_least_one::<u64>)]
     max_updates_per_grain: u64,
-    /// Seed of every random stream.
+    /// Seed of every random number (each is a function of seed, update, stage and site).
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Worker threads (results do not depend on it; small piles run fastest on 1).

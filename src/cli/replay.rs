@@ -32,7 +32,7 @@ fn failed(e: GmlgError) -> anyhow::Error {
 #[command(
     after_help = "Without --png or --to, replay checks the recording: it re-simulates every recorded stretch from its \
 key frame with the recorded seed, parameters and rules, and compares the state hash of every recorded update (and every \
-recorded state byte for byte). It refuses, saying why, when the rules or the gmlg version differ from the recording's \
+recorded state byte for byte). It refuses, saying why, when the rules, the gmlg version or the random-number scheme differ from the recording's \
 (--no-verify renders the recorded frames only). --info only prints the summary.\n\nExamples:\n  \
 gmlg pile --size 48 --grains 3000 --record-min-lifetime 200 --record big.mcap\n  gmlg replay big.mcap --info\n  \
 gmlg replay big.mcap --to big.rrd && rerun big.rrd\n  gmlg replay big.mcap --grain 1234 --png frames/ --png-every 1"

@@ -34,7 +34,7 @@ pub struct SiloArgs {
     /// the box is full.
     #[arg(long, default_value_t = SILO_FULL.extra_rows)]
     extra_rows: usize,
-    /// Seed of every random stream.
+    /// Seed of every random number (each is a function of seed, update, stage and site).
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Worker threads (results do not depend on it).

@@ -1,7 +1,7 @@
 //! A table set bound to parameter values: branch thresholds computed once, lookups with
 //! random selectors.
 
-use crate::engine::rng::Stream;
+use crate::engine::rng::Key;
 use crate::error::{ErrorKind, GmlgError};
 use crate::ruleset::lattice::NODE_INPUTS;
 use crate::ruleset::tables::{DET, INVALID};
@@ -214,21 +214,29 @@ impl Rules {
         }
     }
 
-    /// Choose an outcome of entry `idx` of a table.
+    /// Choose an outcome of entry `idx` of a table; a random entry draws the variable
+    /// `counter` of `key` (only then is it computed).
     #[inline(always)]
-    pub fn pick(&self, t: &Lookup, idx: usize, rng: &mut Stream) -> u32 {
+    pub fn pick(&self, t: &Lookup, idx: usize, key: Key, counter: u64) -> u32 {
         let e = t.entries[idx];
         if e & DET != 0 {
             debug_assert!(e != INVALID, "invalid input reached a table");
             return e & !DET;
         }
-        self.pick_prog(&t.prog, e as usize, rng)
+        Self::pick_draw(&t.prog, e as usize, key.draw(counter))
     }
 
     /// [`Rules::pick`], counting the lookup in `c[0]` and, when it draws a random number,
     /// the draw in `c[1]`.
     #[inline(always)]
-    pub fn pick_counted(&self, t: &Lookup, idx: usize, rng: &mut Stream, c: &mut [u64; 2]) -> u32 {
+    pub fn pick_counted(
+        &self,
+        t: &Lookup,
+        idx: usize,
+        key: Key,
+        counter: u64,
+        c: &mut [u64; 2],
+    ) -> u32 {
         c[0] += 1;
         let e = t.entries[idx];
         if e & DET != 0 {
@@ -236,11 +244,11 @@ impl Rules {
             return e & !DET;
         }
         c[1] += 1;
-        self.pick_prog(&t.prog, e as usize, rng)
+        Self::pick_draw(&t.prog, e as usize, key.draw(counter))
     }
 
-    /// [`Rules::pick`] with the random number `r` given (a counter-based draw) instead of
-    /// taken from a stream.
+    /// [`Rules::pick`] with the random number `r` given (a draw kept from an earlier
+    /// update, as support memory does).
     #[inline(always)]
     pub fn pick_with(&self, t: &Lookup, idx: usize, r: u64) -> u32 {
         let e = t.entries[idx];
@@ -249,11 +257,6 @@ impl Rules {
             return e & !DET;
         }
         Self::pick_draw(&t.prog, e as usize, r)
-    }
-
-    #[inline]
-    fn pick_prog(&self, prog: &[u32], off: usize, rng: &mut Stream) -> u32 {
-        Self::pick_draw(prog, off, rng.next_u64())
     }
 
     #[inline(always)]

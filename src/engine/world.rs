@@ -387,7 +387,10 @@ impl World {
             }
         }
         self.support.all_dirty = true;
-        let mut rng = crate::engine::rng::stream(seed, u64::MAX, 99, 0);
+        // Slot b's variable of node k: counter 16·k + b (movers and centre 0..6, the rest on
+        // half-bond d at 8 + d).
+        let key = crate::engine::rng::Key::new(seed, 0, crate::engine::rng::Stage::Fill);
+        let slot = |k: usize, b: usize| key.draw(16 * k as u64 + b as u64) >> 32;
         let t1 = (density * 4294967296.0) as u64;
         let t2 = (rest_density * 4294967296.0) as u64;
         for k in 0..self.node.len() {
@@ -396,13 +399,13 @@ impl World {
             }
             let mut n = 0u8;
             for b in 0..7 {
-                if rng.next_u64() >> 32 < t1 {
+                if slot(k, b) < t1 {
                     n |= 1 << b;
                 }
             }
             let mut h = 0u8;
             for d in 0..6 {
-                if n & (1 << opp(d)) == 0 && rng.next_u64() >> 32 < t2 {
+                if n & (1 << opp(d)) == 0 && slot(k, 8 + d) < t2 {
                     h |= 1 << d;
                 }
             }

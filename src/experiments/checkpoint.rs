@@ -18,12 +18,16 @@ use std::path::Path;
 /// File name of the checkpoint in a run directory.
 pub const CHECKPOINT: &str = "checkpoint.json";
 
-/// A checkpoint of a pile run: enough to continue exactly (random streams are derived from
-/// seed and update counter, so the state and counters are all there is).
+/// A checkpoint of a pile run: enough to continue exactly (random variables are functions of
+/// seed, update and site, so the state and counters are all there is).
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Checkpoint {
     pub magic: String,
     pub version: String,
+    /// The random-number scheme the run drew with (`engine::rng::RANDOM_SCHEME`); a
+    /// checkpoint that names none is of scheme 1.
+    #[serde(default = "crate::engine::rng::scheme_one")]
+    pub random_scheme: u32,
     pub rules_hash: String,
     pub cfg: PileConfig,
     pub params: Params,
@@ -85,6 +89,7 @@ impl Pile {
         Checkpoint {
             magic: "gmlg-pile-checkpoint".into(),
             version: crate::VERSION.into(),
+            random_scheme: crate::engine::rng::RANDOM_SCHEME,
             rules_hash: format!("{:016x}", rules.set.rules_hash()),
             cfg: self.cfg.clone(),
             params: rules.params,

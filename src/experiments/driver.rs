@@ -256,6 +256,16 @@ fn start(
         return Ok((Pile::new(opts.cfg.clone())?, st));
     };
     let path = opts.out.join(CHECKPOINT);
+    let scheme = crate::engine::rng::RANDOM_SCHEME;
+    if c.random_scheme != scheme {
+        return Err(GmlgError::checkpoint(
+            &path,
+            format!(
+                "made with random-number scheme {}, this gmlg draws with scheme {scheme}: the run cannot be continued exactly; start it again",
+                c.random_scheme
+            ),
+        ));
+    }
     let hash = format!("{:016x}", rules.set.rules_hash());
     if c.rules_hash != hash {
         return Err(GmlgError::checkpoint(
@@ -294,6 +304,7 @@ fn summary(
     let auto = opts.warmup == Warmup::Auto;
     RunSummary {
         gmlg_version: crate::VERSION.into(),
+        random_scheme: crate::engine::rng::RANDOM_SCHEME,
         generator: crate::engine::builtin::generator().into(),
         rules_hash: format!("{:016x}", rules.set.rules_hash()),
         rules_dir: opts.rules_dir.as_ref().map(|p| p.display().to_string()),

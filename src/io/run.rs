@@ -72,6 +72,9 @@ pub struct TrendTest {
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RunSummary {
     pub gmlg_version: String,
+    /// The random-number scheme (`engine::rng::RANDOM_SCHEME`; 1 when the file names none).
+    #[serde(default = "crate::engine::rng::scheme_one")]
+    pub random_scheme: u32,
     pub generator: String,
     pub rules_hash: String,
     pub rules_dir: Option<String>,

@@ -171,6 +171,7 @@ impl McapSink {
         );
         md.insert("schema_version".into(), meta.schema_version.to_string());
         md.insert("gmlg_version".into(), meta.gmlg_version.clone());
+        md.insert("random_scheme".into(), meta.random_scheme.to_string());
         md.insert("experiment".into(), meta.experiment.clone());
         md.insert("rules_hash".into(), meta.rules_hash.clone());
         md.insert("seed".into(), meta.seed.to_string());

@@ -341,6 +341,10 @@ pub struct Meta {
     pub magic: String,
     pub schema_version: u32,
     pub gmlg_version: String,
+    /// The random-number scheme the run drew with (`engine::rng::RANDOM_SCHEME`); files that
+    /// name none are of scheme 1.
+    #[serde(default = "crate::engine::rng::scheme_one")]
+    pub random_scheme: u32,
     pub generator: String,
     /// `gas`, `pile` or `silo`.
     pub experiment: String,
@@ -406,6 +410,7 @@ impl Meta {
             magic: MAGIC.into(),
             schema_version: SCHEMA_VERSION,
             gmlg_version: crate::VERSION.into(),
+            random_scheme: crate::engine::rng::RANDOM_SCHEME,
             generator: crate::engine::builtin::generator().into(),
             experiment: experiment.into(),
             rules_hash: format!("{:016x}", rules.set.rules_hash()),

@@ -463,8 +463,8 @@ impl Recording {
         use std::fmt::Write as _;
         let _ = writeln!(
             s,
-            "gmlg recording, schema version {}, made by gmlg {} ({})",
-            m.schema_version, m.gmlg_version, m.generator
+            "gmlg recording, schema version {}, made by gmlg {} ({}), random-number scheme {}",
+            m.schema_version, m.gmlg_version, m.generator, m.random_scheme
         );
         let _ = writeln!(
             s,

@@ -40,6 +40,12 @@ pub struct ReplaySummary {
 /// Check that exact replay is possible with these rules and this engine, or say why not.
 pub fn check_replayable(rec: &Recording, rules: &Rules) -> Result<(), RecordingProblem> {
     let m = &rec.meta;
+    if m.random_scheme != crate::engine::rng::RANDOM_SCHEME {
+        return Err(RecordingProblem::OtherScheme {
+            recorded: m.random_scheme,
+            this: crate::engine::rng::RANDOM_SCHEME,
+        });
+    }
     if m.gmlg_version != crate::VERSION {
         return Err(RecordingProblem::OtherEngine {
             recorded: m.gmlg_version.clone(),

@@ -125,15 +125,15 @@ pub fn lookup_mps(reps: usize) -> Stat {
     let valid: Vec<usize> = (0..8192)
         .filter(|&i| rules.collision.entries[i] != u32::MAX)
         .collect();
-    let mut rng = crate::engine::rng::stream(1, 0, 0, 0);
+    let key = crate::engine::rng::Key::new(1, 0, crate::engine::rng::Stage::Node);
     let mut v: Vec<f64> = (0..reps)
         .map(|_| {
             let t = Instant::now();
             let mut acc = 0u32;
             let rounds = 2000;
             for _ in 0..rounds {
-                for &i in &valid {
-                    acc ^= rules.pick(&rules.collision, std::hint::black_box(i), &mut rng);
+                for (c, &i) in valid.iter().enumerate() {
+                    acc ^= rules.pick(&rules.collision, std::hint::black_box(i), key, c as u64);
                 }
             }
             std::hint::black_box(acc);

@@ -26,6 +26,11 @@ pub struct Header {
     pub master_seed: u64,
     /// Version of the gmlg that planned the sweep.
     pub gmlg_version: String,
+    /// The random-number scheme of that gmlg (`engine::rng::RANDOM_SCHEME`; 1 when the
+    /// header names none): tasks run under another scheme are refused, so a sweep's runs
+    /// all draw alike.
+    #[serde(default = "crate::engine::rng::scheme_one")]
+    pub random_scheme: u32,
     /// Hash of the rule tables the sweep was planned with; a run with other rules is refused.
     pub rules_hash: String,
     /// Rule directory (absolute), if not the built-in rules.
@@ -485,6 +490,7 @@ pub fn plan_tasks(spec: &PlanSpec) -> Result<(Header, Vec<Task>), GmlgError> {
         sweep_id: hex(hash64(h.as_bytes())),
         master_seed: spec.master_seed,
         gmlg_version: crate::VERSION.into(),
+        random_scheme: crate::engine::rng::RANDOM_SCHEME,
         rules_hash,
         rules_dir: rules_dir.map(|p| p.display().to_string()),
         tasks: tasks.len(),

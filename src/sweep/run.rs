@@ -123,6 +123,24 @@ impl Sweep {
         })
     }
 
+    /// A sweep planned under another random-number scheme is not run at all: its tasks would
+    /// draw other numbers than the ones already done.
+    fn check_scheme(&self) -> Result<(), GmlgError> {
+        let scheme = crate::engine::rng::RANDOM_SCHEME;
+        if self.header.random_scheme == scheme {
+            return Ok(());
+        }
+        Err(GmlgError::input(
+            self.dir.join(super::MANIFEST),
+            format!(
+                "the sweep was planned with random-number scheme {} (gmlg {}), this gmlg {} draws with scheme {scheme}: finish it with the gmlg that planned it, or plan it again",
+                self.header.random_scheme,
+                self.header.gmlg_version,
+                crate::VERSION
+            ),
+        ))
+    }
+
     /// Run task `n` into `tasks/NNNN/` unless it is complete, continuing an interrupted
     /// attempt's checkpoint if one is left. `on_grain` is called once per measured (pile) or
     /// poured (silo) grain; `stop` set ends the task early ([`TaskOutcome::Stopped`]). A
@@ -134,6 +152,7 @@ impl Sweep {
         stop: &AtomicBool,
     ) -> Result<TaskOutcome, GmlgError> {
         self.check_index(n)?;
+        self.check_scheme()?;
         match self.done_state(n) {
             Ok(Done::Yes) => return Ok(TaskOutcome::Skipped),
             Err(why) => return Err(GmlgError::input(self.task_dir(n), why)),
@@ -360,6 +379,7 @@ impl Sweep {
         on_task: &(dyn Fn(usize, &Result<TaskOutcome, GmlgError>) + Sync),
         stop: &AtomicBool,
     ) -> Result<LocalReport, GmlgError> {
+        self.check_scheme()?;
         let states = self.status();
         self.check_foreign(&states)?;
         let pending: Vec<usize> = states

@@ -1,6 +1,6 @@
 //! The active region: which blocks of the lattice an update visits (those holding movers,
 //! fluidized nodes or loose rest particles, their neighbours, and a static ring around them),
-//! and the canonical order in which the node and bond stages visit nodes, with or without it.
+//! and the order in which the node and bond stages visit nodes, with or without it.
 
 use super::bulk::B_LOOSE;
 use crate::engine::geometry::Geo;
@@ -12,11 +12,12 @@ pub(super) const OFF: u8 = 0;
 pub(super) const RING: u8 = 1;
 pub(super) const ON: u8 = 2;
 
-/// Visit the nodes of a tile in the canonical order, as column segments with their mask
+/// Visit the nodes of a tile as column segments with their mask
 /// state: traversal blocks of `TRAVERSE`² nodes (block columns, then block rows), in each
 /// column by column, and each column cut at the mask's block rows. The node and bond stages
-/// sweep nodes in this order, with or without a mask, so skipping static segments leaves
-/// every random stream unchanged (static nodes draw no random numbers).
+/// sweep nodes in this order, with or without a mask; skipping static segments changes no
+/// other node's random variables (they depend on their addresses only, `engine::rng`), and
+/// static nodes draw none. The order is kept for locality: results do not depend on it.
 #[inline]
 pub(super) fn tile_segments(
     c0: usize,

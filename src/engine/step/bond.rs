@@ -1,5 +1,6 @@
 //! The bond stage: every bond's rule (MODEL.md §5.4, the nine configurations of its two
-//! half-bonds) and streaming, tile by tile in the canonical order. Bits that cross into the
+//! half-bonds) and streaming, tile by tile, each bond drawing its own variable
+//! (`rng::bond_counter`). Bits that cross into the
 //! next tile's first column go to a spill buffer, so no two tiles write the same byte.
 
 use super::active::{BLOCK, BlockMask, ON, tile_segments};
@@ -11,7 +12,7 @@ use super::bulk::B_BULK;
 use super::simd;
 use super::{Plan, TILE_COLS};
 use crate::engine::geometry::Geo;
-use crate::engine::rng::{Stream, stream};
+use crate::engine::rng::{Key, Stage, bond_counter};
 use crate::engine::world::{GEOM, SINK, SOLID};
 use crate::ruleset::lattice::*;
 use rayon::prelude::*;
@@ -39,6 +40,7 @@ pub(super) fn stage(
         skip_empty: p.rules.skip_empty_bonds(),
         mask: p.mask,
         dense: p.dense,
+        key: Key::new(p.seed, p.update, Stage::Bond),
         #[cfg(target_arch = "x86_64")]
         simd: simd_tables.as_ref(),
     };
@@ -47,7 +49,6 @@ pub(super) fn stage(
         if !p.tile_work[t].0 {
             return [0, 0, 0];
         }
-        let mut rng = stream(p.seed, p.update, 2, t as u64);
         let ncols = on.len() / g.h;
         let mut o = TileOut {
             counts: [0, 0],
@@ -60,7 +61,7 @@ pub(super) fn stage(
             hgt: g.h,
             width: g.w,
         };
-        bond_tile(&bin, &mut o, &mut rng);
+        bond_tile(&bin, &mut o);
         [o.counts[0], o.counts[1], o.vector]
     };
     let add = |a: [u64; 3], b: [u64; 3]| [a[0] + b[0], a[1] + b[1], a[2] + b[2]];
@@ -110,7 +111,7 @@ fn apply_side(o: &mut TileOut, i: usize, j: usize, d: usize, s: u32, fl: bool) {
 }
 
 #[inline(never)]
-fn bond_tile(b: &BondIn, o: &mut TileOut, rng: &mut Stream) {
+fn bond_tile(b: &BondIn, o: &mut TileOut) {
     let BondIn {
         g,
         mid_n,
@@ -141,7 +142,7 @@ fn bond_tile(b: &BondIn, o: &mut TileOut, rng: &mut Stream) {
     #[cfg(target_arch = "x86_64")]
     if let (Some(t), None) = (b.simd, mask) {
         // Full update with the AVX-512 pass: certain bonds of whole columns at once, then
-        // the bonds that draw and the nodes of the general path in the canonical order.
+        // the bonds that draw and the nodes of the general path by the scalar code.
         let mut flags = vec![0u8; ncols * g.h];
         for i in c0..c0 + ncols {
             let col = ColPlan::new(g, c0, ncols, i);
@@ -161,8 +162,8 @@ fn bond_tile(b: &BondIn, o: &mut TileOut, rng: &mut Stream) {
             for (j, &f) in fl.iter().enumerate().take(jb).skip(ja) {
                 match f {
                     0 => {}
-                    GENERAL => bond_row(b, o, rng, &col, base, i, j),
-                    f => bond_fast_drawn(b, o, rng, &col, base, i * g.h + j, f),
+                    GENERAL => bond_row(b, o, &col, base, i, j),
+                    f => bond_fast_drawn(b, o, &col, base, i * g.h + j, f),
                 }
             }
         }
@@ -171,7 +172,7 @@ fn bond_tile(b: &BondIn, o: &mut TileOut, rng: &mut Stream) {
     for (i, ja, jb) in segs {
         let col = ColPlan::new(g, c0, ncols, i);
         for j in ja..jb {
-            bond_row(b, o, rng, &col, base, i, j);
+            bond_row(b, o, &col, base, i, j);
         }
     }
 }
@@ -179,15 +180,7 @@ fn bond_tile(b: &BondIn, o: &mut TileOut, rng: &mut Stream) {
 /// The bonds of node (i, j) in directions 0..2 (and its walls), by the fast or the general
 /// path.
 #[inline(always)]
-fn bond_row(
-    b: &BondIn,
-    o: &mut TileOut,
-    rng: &mut Stream,
-    col: &ColPlan,
-    base: usize,
-    i: usize,
-    j: usize,
-) {
+fn bond_row(b: &BondIn, o: &mut TileOut, col: &ColPlan, base: usize, i: usize, j: usize) {
     let BondIn { g, mid_h, mask, .. } = *b;
     if j >= col.jlo && j < col.jhi {
         let x = i * g.h + j;
@@ -203,27 +196,19 @@ fn bond_row(
                     }
                 }
             }
-            bond_fast(b, o, rng, x, base, col.off, 7);
+            bond_fast(b, o, x, base, col.off, 7);
             return;
         }
     }
-    bond_general(b, o, rng, i, j);
+    bond_general(b, o, i, j);
 }
 
 /// The bonds of the fast-path node at `x` whose entries draw (bit d of `f`: bond d), in
 /// direction order; its certain bonds were applied by the AVX-512 pass.
 #[cfg(target_arch = "x86_64")]
 #[inline(never)]
-fn bond_fast_drawn(
-    b: &BondIn,
-    o: &mut TileOut,
-    rng: &mut Stream,
-    col: &ColPlan,
-    base: usize,
-    x: usize,
-    f: u8,
-) {
-    bond_fast(b, o, rng, x, base, col.off, f);
+fn bond_fast_drawn(b: &BondIn, o: &mut TileOut, col: &ColPlan, base: usize, x: usize, f: u8) {
+    bond_fast(b, o, x, base, col.off, f);
 }
 
 /// Active region: a bond that node (i, j) shares with a static neighbour (directions 3..5)
@@ -244,15 +229,7 @@ fn keep_static_rests(g: Geo, m: &BlockMask, mid_h: &[u8], o: &mut TileOut, i: us
 /// d; 7: all three, 0..2), whose neighbours lie at `x + off[d]` in the same tile.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn bond_fast(
-    b: &BondIn,
-    o: &mut TileOut,
-    rng: &mut Stream,
-    x: usize,
-    base: usize,
-    off: [usize; 3],
-    which: u8,
-) {
+fn bond_fast(b: &BondIn, o: &mut TileOut, x: usize, base: usize, off: [usize; 3], which: u8) {
     let BondIn {
         mid_n, mid_h, bulk, ..
     } = *b;
@@ -262,13 +239,13 @@ fn bond_fast(
     let bx = 12 * (bulk[x] & B_BULK) as usize;
     let lx = x - base;
     if which & 1 != 0 {
-        bond_fast_d::<0>(b, o, rng, x + off[0], base, lx, mx, rx, bx);
+        bond_fast_d::<0>(b, o, x + off[0], base, lx, mx, rx, bx);
     }
     if which & 2 != 0 {
-        bond_fast_d::<1>(b, o, rng, x + off[1], base, lx, mx, rx, bx);
+        bond_fast_d::<1>(b, o, x + off[1], base, lx, mx, rx, bx);
     }
     if which & 4 != 0 {
-        bond_fast_d::<2>(b, o, rng, x + off[2], base, lx, mx, rx, bx);
+        bond_fast_d::<2>(b, o, x + off[2], base, lx, mx, rx, bx);
     }
 }
 
@@ -279,7 +256,6 @@ fn bond_fast(
 fn bond_fast_d<const D: usize>(
     b: &BondIn,
     o: &mut TileOut,
-    rng: &mut Stream,
     y: usize,
     base: usize,
     lx: usize,
@@ -308,7 +284,14 @@ fn bond_fast_d<const D: usize>(
             return;
         }
         let by = 36 * (bulk[y] & B_BULK) as usize;
-        rules.pick_counted(&rules.bond, xs + 3 * ys + bx + by, rng, &mut o.counts)
+        let k = lx + base;
+        rules.pick_counted(
+            &rules.bond,
+            xs + 3 * ys + bx + by,
+            b.key,
+            bond_counter(k, D),
+            &mut o.counts,
+        )
     } else {
         if xs == 0 && skip_empty {
             return;
@@ -316,7 +299,8 @@ fn bond_fast_d<const D: usize>(
         rules.pick_counted(
             &rules.bond,
             xs + 3 * SIDE_W as usize + bx,
-            rng,
+            b.key,
+            bond_counter(lx + base, D),
             &mut o.counts,
         )
     };
@@ -331,7 +315,7 @@ fn bond_fast_d<const D: usize>(
 }
 
 /// The bonds of node (i, j) in directions 0..2, and its walls, in the general case.
-fn bond_general(b: &BondIn, o: &mut TileOut, rng: &mut Stream, i: usize, j: usize) {
+fn bond_general(b: &BondIn, o: &mut TileOut, i: usize, j: usize) {
     let BondIn {
         g,
         rules,
@@ -343,7 +327,7 @@ fn bond_general(b: &BondIn, o: &mut TileOut, rng: &mut Stream, i: usize, j: usiz
         ..
     } = *b;
     let t = &rules.bond;
-    let wall = |o: &mut TileOut, rng: &mut Stream, i: usize, j: usize, d: usize| {
+    let wall = |o: &mut TileOut, i: usize, j: usize, d: usize| {
         let k = i * g.h + j;
         let zs = side(mid_n[k], mid_h[k], d);
         if zs == SIDE_EMPTY && skip_empty {
@@ -352,7 +336,8 @@ fn bond_general(b: &BondIn, o: &mut TileOut, rng: &mut Stream, i: usize, j: usiz
         let code = rules.pick_counted(
             t,
             bond_index(zs, SIDE_W, bulk[k] & B_BULK, 0),
-            rng,
+            b.key,
+            bond_counter(k, d),
             &mut o.counts,
         );
         apply_side(o, i, j, d, code & 3, code & 16 != 0);
@@ -370,7 +355,7 @@ fn bond_general(b: &BondIn, o: &mut TileOut, rng: &mut Stream, i: usize, j: usiz
         match g.nb(i, j, d) {
             None => {
                 if xg == 0 || xg == SINK {
-                    wall(o, rng, i, j, d);
+                    wall(o, i, j, d);
                 }
             }
             Some((ni, nj)) => {
@@ -378,10 +363,10 @@ fn bond_general(b: &BondIn, o: &mut TileOut, rng: &mut Stream, i: usize, j: usiz
                 let yg = mid_h[y] & GEOM;
                 if xg & SOLID != 0 {
                     if yg & SOLID == 0 {
-                        wall(o, rng, ni, nj, opp(d));
+                        wall(o, ni, nj, opp(d));
                     }
                 } else if yg & SOLID != 0 {
-                    wall(o, rng, i, j, d);
+                    wall(o, i, j, d);
                 } else {
                     let xs = side(mid_n[x], mid_h[x], d);
                     let ys = side(mid_n[y], mid_h[y], opp(d));
@@ -391,7 +376,8 @@ fn bond_general(b: &BondIn, o: &mut TileOut, rng: &mut Stream, i: usize, j: usiz
                     let code = rules.pick_counted(
                         t,
                         bond_index(xs, ys, bulk[x] & B_BULK, bulk[y] & B_BULK),
-                        rng,
+                        b.key,
+                        bond_counter(x, d),
                         &mut o.counts,
                     );
                     apply_side(o, i, j, d, code & 3, code & 16 != 0);
@@ -403,7 +389,7 @@ fn bond_general(b: &BondIn, o: &mut TileOut, rng: &mut Stream, i: usize, j: usiz
     if !g.periodic && xg & SOLID == 0 {
         for d in 3..6 {
             if g.nb(i, j, d).is_none() {
-                wall(o, rng, i, j, d);
+                wall(o, i, j, d);
             }
         }
     }

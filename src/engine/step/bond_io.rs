@@ -7,6 +7,7 @@
 use super::BLOCK;
 use super::active::BlockMask;
 use crate::engine::geometry::Geo;
+use crate::engine::rng::Key;
 use crate::engine::rules::Rules;
 use crate::ruleset::lattice::*;
 #[cfg(target_arch = "x86_64")]
@@ -54,6 +55,8 @@ pub(super) struct BondIn<'a> {
     pub(super) mask: Option<&'a BlockMask>,
     /// A dense lattice (see `World::dense`): empty bonds are looked up, not skipped.
     pub(super) dense: bool,
+    /// The bond stage's random key (a bond draws its variable `bond_counter(owner, d)`).
+    pub(super) key: Key,
     /// The AVX-512 pass's tables, when it runs (full updates on a CPU that has it).
     #[cfg(target_arch = "x86_64")]
     pub(super) simd: Option<&'a BondTables>,
@@ -61,7 +64,7 @@ pub(super) struct BondIn<'a> {
 
 /// How the bond stage treats a column of a tile: rows jlo..jhi of a fast column take the
 /// fast path (all six neighbours on the lattice without wrapping, bonds 0..2 ending inside
-/// the tile), the others the general one; both draw the same random numbers in the same order.
+/// the tile), the others the general one; both draw the same variable for a bond.
 pub(super) struct ColPlan {
     pub(super) jlo: usize,
     pub(super) jhi: usize,

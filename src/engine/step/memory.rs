@@ -1,5 +1,5 @@
 //! Support with memory (`memory` in support.rules, and random tables without it, which draw
-//! by node): a random outcome is drawn from a hash of (seed, update, node), so the order in
+//! by node): a random outcome is the support stage's variable of (seed, update, node), so the order in
 //! which nodes are visited does not matter, and (with memory) kept per node with the input
 //! of its last evaluation in the world's `SupportMemory`.
 
@@ -52,12 +52,12 @@ impl<'a> MemCtx<'a> {
     }
 }
 
-/// The random number of node `k`'s support draw in update `update`: a hash of (seed,
-/// update, node), so the order in which nodes are visited does not matter.
+/// The random number of node `k`'s support draw in update `update`: the support stage's
+/// variable `k` (`engine::rng`), so the order in which nodes are visited does not matter.
 #[inline(always)]
 pub(super) fn memory_draw(seed: u64, update: u64, k: usize) -> u64 {
-    use crate::engine::rng::splitmix;
-    splitmix(seed ^ splitmix(update ^ splitmix(k as u64 ^ 0x5355_5050_4f52_5400)))
+    use crate::engine::rng::{Key, Stage};
+    Key::new(seed, update, Stage::Support).draw(k as u64)
 }
 
 /// Support value of node (i, j) with memory: a certain outcome as always; a random one is

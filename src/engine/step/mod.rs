@@ -1,6 +1,7 @@
 //! One update of the lattice (MODEL.md §3): support sweep, friction/collision, gravity,
 //! propagation with bond rules, sinks. Node and bond stages run in parallel over column
-//! tiles, each tile with its own random stream, so the result does not depend on threads.
+//! tiles; every random number is a function of (seed, update, stage, site) (`engine::rng`),
+//! so the result does not depend on threads or on the order of visits.
 //!
 //! [`Stepper`] holds what an update needs besides the lattice state: the scratch buffers,
 //! the active region's bookkeeping, the choice of the AVX-512 passes and the per-stage
@@ -27,8 +28,8 @@ use crate::ruleset::lattice::MOVERS;
 use active::{BLOCK, BlockMask, block_mask, lively, scan_activity};
 use std::time::Instant;
 
-/// Columns per tile. Fixed (not derived from the thread count) so that the random streams,
-/// which are per tile, make a run independent of the number of threads.
+/// Columns per tile: the unit of parallel work (a tile writes only its own columns, and the
+/// spill buffer for the next tile's first). The random variables do not depend on it.
 pub const TILE_COLS: usize = 16;
 
 /// Below this many nodes to update, an update runs its tiles on the calling thread.

@@ -1,6 +1,6 @@
 //! The node stage: friction at bulk nodes, collision at the others and at friction's
-//! survivors, then gravity on nodes that are not bulk (MODEL.md §3, steps 2–3), tile by tile
-//! in the canonical order, each tile with its own random stream.
+//! survivors, then gravity on nodes that are not bulk (MODEL.md §3, steps 2–3), tile by tile;
+//! each node draws its own variables (`rng::node_counter`).
 
 use super::active::{BlockMask, ON, RING, TRAVERSE, tile_segments};
 use super::bulk::B_BULK;
@@ -8,7 +8,9 @@ use super::bulk::B_BULK;
 use super::simd;
 use super::{Plan, StageCounts, TILE_COLS};
 use crate::engine::geometry::Geo;
-use crate::engine::rng::{Stream, stream};
+use crate::engine::rng::{
+    EV_COLLISION, EV_FRICTION, EV_GRAVITY, EV_PERSIST, Key, Stage, node_counter,
+};
 use crate::engine::rules::Rules;
 use crate::engine::world::{GEOM, SOLID};
 use crate::ruleset::lattice::*;
@@ -27,12 +29,12 @@ pub(super) fn stage(
 ) -> (StageCounts, u64) {
     let g = p.g;
     let chunk = TILE_COLS * g.h;
+    let key = Key::new(p.seed, p.update, Stage::Node);
     let work = |(t, (on, oh)): (usize, (&mut [u8], &mut [u8]))| {
         let mut counts = StageCounts::default();
         if !p.tile_work[t].1 {
             return (counts, 0);
         }
-        let mut rng = stream(p.seed, p.update, 1, t as u64);
         let vector = node_tile(
             g,
             p.rules,
@@ -42,7 +44,7 @@ pub(super) fn stage(
             t * TILE_COLS,
             on,
             oh,
-            &mut rng,
+            key,
             p.mask,
             p.dense,
             p.simd,
@@ -124,7 +126,7 @@ pub(super) fn node_tile(
     c0: usize,
     out_n: &mut [u8],
     out_h: &mut [u8],
-    rng: &mut Stream,
+    key: Key,
     mask: Option<&BlockMask>,
     dense: bool,
     simd: bool,
@@ -136,8 +138,8 @@ pub(super) fn node_tile(
     let branch_free = dense && rules.loose_identity;
     #[cfg(target_arch = "x86_64")]
     if simd && branch_free && mask.is_none() {
-        // The AVX-512 pass: every node whose lookups are all certain, 16 at a time; then, in
-        // the canonical order, the nodes left pending (`simd::node_column`).
+        // The AVX-512 pass: every node whose lookups are all certain, 16 at a time; then the
+        // nodes left pending (`simd::node_column`).
         let words = g.h.div_ceil(64);
         let mut pend = vec![0u32; ncols * g.h];
         let mut bits = vec![0u64; ncols * words];
@@ -172,14 +174,15 @@ pub(super) fn node_tile(
                 let l = ci * g.h + j;
                 match pend[l] {
                     simd::PENDING_ALL => node_one(
-                        g, rules, node, hb, bulk, c0, out_n, out_h, rng, counts, true, i, j,
+                        g, rules, node, hb, bulk, c0, out_n, out_h, key, counts, true, i, j,
                     ),
                     idx => {
                         // Collision was certain; gravity draws.
                         let out = rules.pick_counted(
                             &rules.gravity,
                             idx as usize,
-                            rng,
+                            key,
+                            node_counter(i * g.h + j, EV_GRAVITY),
                             &mut counts.gravity,
                         );
                         let fl = if out & OUT_FLUIDIZE != 0 { FLUID } else { 0 };
@@ -204,7 +207,7 @@ pub(super) fn node_tile(
                     c0,
                     out_n,
                     out_h,
-                    rng,
+                    key,
                     counts,
                     branch_free,
                     i,
@@ -232,7 +235,7 @@ pub(super) fn node_one(
     c0: usize,
     out_n: &mut [u8],
     out_h: &mut [u8],
-    rng: &mut Stream,
+    key: Key,
     counts: &mut StageCounts,
     branch_free: bool,
     i: usize,
@@ -253,7 +256,7 @@ pub(super) fn node_one(
             let mut h = hb[k] & 0x3f;
             let mut fl = false;
             if n & FLUID != 0 && rules.persist_thr > 0 {
-                fl = (rng.next_u64() >> 32) < rules.persist_thr;
+                fl = (key.draw(node_counter(k, EV_PERSIST)) >> 32) < rules.persist_thr;
                 counts.persist += 1;
             }
             let mut s = n & 0x7f;
@@ -269,14 +272,20 @@ pub(super) fn node_one(
                     0
                 };
                 let input = (h as usize) * 128 + s as usize;
-                let out = rules.pick_counted(&rules.collision, input, rng, &mut counts.node);
+                let out = rules.pick_counted(
+                    &rules.collision,
+                    input,
+                    key,
+                    node_counter(k, EV_COLLISION),
+                    &mut counts.node,
+                );
                 let g;
                 (s, h, g) = gravity_pick(
                     rules,
                     ctx,
                     (out & 0x7f) as u8,
                     (out >> 8) as u8,
-                    rng,
+                    (key, node_counter(k, EV_GRAVITY)),
                     counts,
                 );
                 fl |= g;
@@ -293,7 +302,8 @@ pub(super) fn node_one(
                         out = rules.pick_counted(
                             &rules.friction,
                             rules.friction.ctx_base[ctx] as usize + input,
-                            rng,
+                            key,
+                            node_counter(k, EV_FRICTION),
                             &mut counts.node,
                         );
                         if out & OUT_FLUIDIZE != 0 {
@@ -304,20 +314,28 @@ pub(super) fn node_one(
                                 out = rules.pick_counted(
                                     &rules.collision,
                                     inp,
-                                    rng,
+                                    key,
+                                    node_counter(k, EV_COLLISION),
                                     &mut counts.node,
                                 );
                             }
                         }
                     } else {
-                        out = rules.pick_counted(&rules.collision, input, rng, &mut counts.node);
+                        out = rules.pick_counted(
+                            &rules.collision,
+                            input,
+                            key,
+                            node_counter(k, EV_COLLISION),
+                            &mut counts.node,
+                        );
                     }
                     s = (out & 0x7f) as u8;
                     h = ((out >> 8) & 0x3f) as u8;
                 }
                 if !is_bulk && (s != 0 || h != 0) {
                     let g;
-                    (s, h, g) = gravity_pick(rules, ctx, s, h, rng, counts);
+                    (s, h, g) =
+                        gravity_pick(rules, ctx, s, h, (key, node_counter(k, EV_GRAVITY)), counts);
                     fl |= g;
                 }
             }
@@ -335,14 +353,15 @@ fn gravity_pick(
     ctx: usize,
     s: u8,
     h: u8,
-    rng: &mut Stream,
+    (key, counter): (Key, u64),
     counts: &mut StageCounts,
 ) -> (u8, u8, bool) {
     let input = (h & 0x3f) as usize * 128 + s as usize;
     let out = rules.pick_counted(
         &rules.gravity,
         rules.gravity.ctx_base[ctx] as usize + input,
-        rng,
+        key,
+        counter,
         &mut counts.gravity,
     );
     (

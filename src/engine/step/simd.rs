@@ -9,8 +9,8 @@
 //!
 //! What draws a random number (a bond, a node's gravity, or a whole node that persists, is
 //! bulk with movers, draws in collision or lies on the lattice's edge) is marked and done
-//! afterwards by the scalar code in the canonical order, so every random stream is consumed
-//! exactly as by the scalar stages and the result is bit-identical with them
+//! afterwards by the scalar code, which draws each node's or bond's own variable (`rng`), so
+//! the result is bit-identical with the scalar stages
 //! (`tests/engine.rs`). The scalar code is the portable fallback.
 
 use super::StageCounts;

@@ -9,7 +9,6 @@ use super::memory::{MemCtx, contact_key, memory_draw, support_mem, support_sweep
 use super::simd;
 use super::{PARALLEL_MIN_NODES, Stepper};
 use crate::engine::geometry::Geo;
-use crate::engine::rng::{Stream, stream};
 use crate::engine::rules::Rules;
 use crate::engine::world::{GEOM, NO_INPUT, SupportMemory, World};
 use crate::error::GmlgError;
@@ -20,9 +19,9 @@ use std::sync::atomic::{AtomicU8, Ordering::Relaxed};
 use std::time::Instant;
 
 /// Support value of node (i, j) from its own state and its lower neighbours' values. A
-/// random outcome is drawn from `rng`, or, for a random table without memory
-/// (`MEMORY_REDRAW`, `redraw` = (seed, update)), with the node's number for this update
-/// (`memory_draw`), as `support_mem` draws it.
+/// random outcome (a random table without memory, `MEMORY_REDRAW`, `redraw` = (seed,
+/// update)) is the node's variable of this update (`memory_draw`), as `support_mem` draws
+/// it; without `redraw` the table is certain.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn support_of<B: BulkView + ?Sized>(
@@ -31,7 +30,6 @@ fn support_of<B: BulkView + ?Sized>(
     hb: &[u8],
     bulk: &B,
     rules: &Rules,
-    rng: &mut Stream,
     redraw: Option<(u64, u64)>,
     i: usize,
     j: usize,
@@ -43,7 +41,13 @@ fn support_of<B: BulkView + ?Sized>(
         Some((seed, update)) if !Rules::is_det(&rules.support, idx) => {
             rules.pick_with(&rules.support, idx, memory_draw(seed, update, i * g.h + j))
         }
-        _ => rules.pick(&rules.support, idx, rng),
+        _ => {
+            assert!(
+                Rules::is_det(&rules.support, idx),
+                "a random support entry without its key"
+            );
+            rules.pick_with(&rules.support, idx, 0)
+        }
     };
     match v as u8 {
         0 => B_LOOSE,
@@ -83,7 +87,6 @@ fn support_sweep(
     hb: &[u8],
     bulk: &mut [u8],
     rules: &Rules,
-    rng: &mut Stream,
     redraw: Option<(u64, u64)>,
 ) -> u64 {
     let mut loose = 0;
@@ -91,7 +94,7 @@ fn support_sweep(
         for parity in 0..2 {
             let mut i = parity;
             while i < g.w {
-                let b = support_of(g, node, hb, bulk, rules, rng, redraw, i, j);
+                let b = support_of(g, node, hb, bulk, rules, redraw, i, j);
                 bulk[i * g.h + j] = b;
                 loose += (b == B_LOOSE) as u64;
                 i += 2;
@@ -125,7 +128,6 @@ fn sweep_level(
     hb: &[u8],
     cells: &[AtomicU8],
     rules: &Rules,
-    rng: &mut Stream,
     dense: bool,
     redraw: Option<(u64, u64)>,
     l: usize,
@@ -144,7 +146,7 @@ fn sweep_level(
         let b = if redraw.is_none() && dense && i >= 1 && i + 1 < g.w && j >= 1 {
             support_det_inner(g, node, hb, cells, rules, i, j)
         } else {
-            support_of(g, node, hb, cells, rules, rng, redraw, i, j)
+            support_of(g, node, hb, cells, rules, redraw, i, j)
         };
         cells[i * g.h + j].store(b, Relaxed);
         loose += (b == B_LOOSE) as u64;
@@ -189,11 +191,10 @@ fn support_sweep_strips(
     let mut l0 = 0;
     while l0 < levels {
         let band = SWEEP_BAND.min(levels - l0);
-        let level = |rng: &mut Stream, l: usize, lo: usize, hi: usize| {
-            sweep_level(g, node, hb, cells, rules, rng, dense, redraw, l, lo, hi)
+        let level = |l: usize, lo: usize, hi: usize| {
+            sweep_level(g, node, hb, cells, rules, dense, redraw, l, lo, hi)
         };
         let trapezoid = |s: usize| {
-            let mut rng = stream(0, 0, 0, 0);
             let (a, b) = (bounds[s], bounds[s + 1]);
             let left = g.periodic || s > 0;
             let right = g.periodic || s + 1 < strips;
@@ -201,16 +202,11 @@ fn support_sweep_strips(
                 .map(|t| {
                     let lo = a + if left { t } else { 0 };
                     let hi = b - if right { t } else { 0 };
-                    level(&mut rng, l0 + t, lo, hi)
+                    level(l0 + t, lo, hi)
                 })
                 .sum::<u64>()
         };
-        let triangle = |&c: &usize| {
-            let mut rng = stream(0, 0, 0, 0);
-            (1..band)
-                .map(|t| level(&mut rng, l0 + t, c - t, c + t))
-                .sum::<u64>()
-        };
+        let triangle = |&c: &usize| (1..band).map(|t| level(l0 + t, c - t, c + t)).sum::<u64>();
         if parallel {
             loose += (0..strips).into_par_iter().map(trapezoid).sum::<u64>();
             loose += seams.par_iter().map(triangle).sum::<u64>();
@@ -257,8 +253,7 @@ pub(super) fn support_full(
             rayon::current_num_threads() > 1 && strips >= 2 && g.w * g.h >= 4 * PARALLEL_MIN_NODES;
         support_sweep_strips(g, node, hb, bulk, rules, strips, parallel, dense, redraw)
     } else {
-        let mut srng = stream(seed, update, 0, 0);
-        support_sweep(g, node, hb, bulk, rules, &mut srng, redraw)
+        support_sweep(g, node, hb, bulk, rules, redraw)
     }
 }
 
@@ -319,7 +314,6 @@ fn support_incremental(
         }
     }
     let mut mem = memory.map(|(seed, update)| MemCtx::new(rules, seed, update, mem_state));
-    let mut dummy = stream(0, 0, 0, 0);
     let mut l = lo;
     while l < levels {
         let mut bucket = std::mem::take(&mut sc.buckets[l]);
@@ -328,7 +322,7 @@ fn support_incremental(
             let old = bulk[k];
             let b = match mem.as_mut() {
                 Some(m) => support_mem(g, node, hb, &*bulk, m, i, j),
-                None => support_of(g, node, hb, bulk, rules, &mut dummy, None, i, j),
+                None => support_of(g, node, hb, bulk, rules, None, i, j),
             };
             bulk[k] = b;
             *loose = *loose + (b == B_LOOSE) as u64 - (old == B_LOOSE) as u64;
