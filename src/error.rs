@@ -79,6 +79,9 @@ pub enum ErrorKind {
         not_done: Vec<(usize, &'static str)>,
         total: usize,
     },
+    /// A partial merge of a sweep none of whose tasks is done: there is nothing to merge.
+    #[error("none of the {total} tasks is done: nothing to merge")]
+    NothingDone { total: usize },
     /// An outside tool (sbatch, a C compiler) that failed.
     #[error("{tool}: {msg}")]
     Tool { tool: String, msg: String },

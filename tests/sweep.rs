@@ -383,10 +383,19 @@ fn local_equals_one_task_at_a_time_and_merges_byte_identically() {
     plan(&a, "2", "3");
     std::fs::create_dir_all(&b).unwrap();
     std::fs::copy(a.join("manifest.jsonl"), b.join("manifest.jsonl")).unwrap();
-    // Merging before anything ran: refused, or partial.
+    // Merging before anything ran: refused, with --partial too (there is nothing to merge),
+    // and nothing written.
     let o = gmlg(&["sweep", "merge", s(&a)]);
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("8 of 8 tasks are not done"));
+    let o = gmlg(&["sweep", "merge", s(&a), "--partial"]);
+    assert_eq!(o.status.code(), Some(1));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        e.contains("none of the 8 tasks is done: nothing to merge"),
+        "{e}"
+    );
+    assert!(!a.join("merged").exists(), "an empty merge written");
     let out = ok(&["sweep", "local", s(&a), "--jobs", "2", "--quiet"]);
     assert!(out.contains("8 tasks ran, 0 failed"), "{out}");
     for n in 0..8 {

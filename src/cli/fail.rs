@@ -113,6 +113,9 @@ pub fn render(e: &GmlgError, flags: &Flags) -> String {
             };
             format!("{}: {problem}{hint}", path.display())
         }
+        ErrorKind::NothingDone { .. } => {
+            format!("{e}; run the tasks first (gmlg sweep local/run/submit)")
+        }
         ErrorKind::Incomplete { .. } => format!(
             "{e}; run them (gmlg sweep local/run/submit) or merge what is there with --partial"
         ),

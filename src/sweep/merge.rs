@@ -29,7 +29,8 @@ type Groups = BTreeMap<(Kind, usize, u64), Vec<usize>>;
 
 impl Sweep {
     /// Merge every task into `merged/`. With `partial`, tasks that are not done are listed in
-    /// the index with their status and left out of the group files.
+    /// the index with their status and left out of the group files (at least one must be
+    /// done; nothing is written otherwise).
     pub fn merge(&self, partial: bool) -> Result<MergeReport, GmlgError> {
         let states = self.status();
         self.check_foreign(&states)?;
@@ -39,6 +40,13 @@ impl Sweep {
             .filter(|(_, s)| **s != TaskState::Done)
             .map(|(n, s)| (n, s.name()))
             .collect();
+        if not_done.len() == self.tasks.len() && partial {
+            // An empty merge would read as a sweep without results.
+            return Err(ErrorKind::NothingDone {
+                total: self.tasks.len(),
+            }
+            .into());
+        }
         if !not_done.is_empty() && !partial {
             return Err(ErrorKind::Incomplete {
                 not_done,
