@@ -12,12 +12,12 @@ pub(super) const OFF: u8 = 0;
 pub(super) const RING: u8 = 1;
 pub(super) const ON: u8 = 2;
 
-/// Visit the nodes of a tile as column segments with their mask
-/// state: traversal blocks of `TRAVERSE`² nodes (block columns, then block rows), in each
-/// column by column, and each column cut at the mask's block rows. The node and bond stages
-/// sweep nodes in this order, with or without a mask; skipping static segments changes no
-/// other node's random variables (they depend on their addresses only, `engine::rng`), and
-/// static nodes draw none. The order is kept for locality: results do not depend on it.
+/// Visit the nodes of a tile as column segments with their mask state: whole columns in a full
+/// update (`mask` None); else, per column of blocks, the runs of block rows of one state (OFF
+/// runs skipped), each run for every column of the block column. The node and bond stages
+/// sweep nodes in this order; any order gives the same result, since every random variable
+/// depends on its address only (`engine::rng`) and static nodes draw none. Whole columns read
+/// the column-major lattice sequentially; runs read each block state once.
 #[inline]
 pub(super) fn tile_segments(
     c0: usize,
@@ -26,44 +26,36 @@ pub(super) fn tile_segments(
     mask: Option<&BlockMask>,
     mut f: impl FnMut(usize, usize, usize, u8),
 ) {
-    const { assert!(TRAVERSE.is_multiple_of(BLOCK)) };
+    let Some(m) = mask else {
+        for i in c0..c0 + ncols {
+            f(i, 0, h, ON);
+        }
+        return;
+    };
+    const { assert!(super::TILE_COLS.is_multiple_of(BLOCK)) };
+    let end = c0 + ncols;
     let mut i0 = c0;
-    while i0 < c0 + ncols {
-        let i1 = (i0 + TRAVERSE).min(c0 + ncols);
-        let mut j0 = 0;
-        while j0 < h {
-            let j1 = (j0 + TRAVERSE).min(h);
-            match mask {
-                None => {
+    while i0 < end {
+        let i1 = (i0 + BLOCK).min(end);
+        let (mut ja, mut st) = (0, m.state(i0, 0));
+        let mut jb = BLOCK.min(h);
+        loop {
+            // The state of the block row starting at jb (None past the top ends the last run).
+            let next = (jb < h).then(|| m.state(i0, jb));
+            if next != Some(st) {
+                if st != OFF {
                     for i in i0..i1 {
-                        f(i, j0, j1, ON)
+                        f(i, ja, jb, st);
                     }
                 }
-                Some(m) => {
-                    if m.any_in(i0, i1, j0, j1) {
-                        for i in i0..i1 {
-                            let mut ja = j0;
-                            while ja < j1 {
-                                let jb = (ja + BLOCK).min(j1);
-                                let st = m.state(i, ja);
-                                if st != OFF {
-                                    f(i, ja, jb, st);
-                                }
-                                ja = jb;
-                            }
-                        }
-                    }
-                }
+                let Some(next) = next else { break };
+                (ja, st) = (jb, next);
             }
-            j0 = j1;
+            jb = (jb + BLOCK).min(h);
         }
         i0 = i1;
     }
 }
-
-/// Side of the square blocks in which the node and bond stages visit nodes (fixes the order
-/// of the random draws).
-pub(super) const TRAVERSE: usize = 8;
 
 /// Block size of the active-region bookkeeping (columns × rows).
 pub(super) const BLOCK: usize = 4;
@@ -86,15 +78,6 @@ impl BlockMask {
         let s = &self.state
             [(b0 * self.nby).min(self.state.len())..(b1 * self.nby).min(self.state.len())];
         (s.contains(&ON), s.iter().any(|&x| x != OFF))
-    }
-    /// Whether any block meeting columns i0..i1 and rows j0..j1 is not OFF.
-    #[inline]
-    pub(super) fn any_in(&self, i0: usize, i1: usize, j0: usize, j1: usize) -> bool {
-        (i0 / BLOCK..(i1 - 1) / BLOCK + 1).any(|bi| {
-            self.state[bi * self.nby + j0 / BLOCK..bi * self.nby + (j1 - 1) / BLOCK + 1]
-                .iter()
-                .any(|&s| s != OFF)
-        })
     }
     #[inline(always)]
     pub(super) fn on(&self, i: usize, j: usize) -> bool {

@@ -2,7 +2,7 @@
 //! survivors, then gravity on nodes that are not bulk (MODEL.md §3, steps 2–3), tile by tile;
 //! each node draws its own variables (`rng::node_counter`).
 
-use super::active::{BlockMask, ON, RING, TRAVERSE, tile_segments};
+use super::active::{BlockMask, ON, RING, tile_segments};
 use super::bulk::B_BULK;
 #[cfg(target_arch = "x86_64")]
 use super::simd;
@@ -164,34 +164,41 @@ pub(super) fn node_tile(
                 )
             };
         }
-        tile_segments(c0, ncols, g.h, None, |i, ja, jb, _| {
-            let ci = i - c0;
-            const { assert!(64 % TRAVERSE == 0) };
-            let mut b = (bits[ci * words + ja / 64] >> (ja % 64)) & ((1u64 << (jb - ja)) - 1);
-            while b != 0 {
-                let j = ja + b.trailing_zeros() as usize;
-                b &= b - 1;
-                let l = ci * g.h + j;
-                match pend[l] {
-                    simd::PENDING_ALL => node_one(
-                        g, rules, node, hb, bulk, c0, out_n, out_h, key, counts, true, i, j,
-                    ),
-                    idx => {
-                        // Collision was certain; gravity draws.
-                        let out = rules.pick_counted(
-                            &rules.gravity,
-                            idx as usize,
-                            key,
-                            node_counter(i * g.h + j, EV_GRAVITY),
-                            &mut counts.gravity,
-                        );
-                        let fl = if out & OUT_FLUIDIZE != 0 { FLUID } else { 0 };
-                        out_n[l] = (out & 0x7f) as u8 | fl;
-                        out_h[l] = ((out >> 8) & 0x3f) as u8;
+        for (ci, wb) in bits.chunks(words).enumerate() {
+            let i = c0 + ci;
+            for (w, &word) in wb.iter().enumerate() {
+                // Bit r of word w: row 64·w + r (rows past the height never pending).
+                let rows = (g.h - 64 * w).min(64);
+                let mut b = if rows == 64 {
+                    word
+                } else {
+                    word & ((1u64 << rows) - 1)
+                };
+                while b != 0 {
+                    let j = 64 * w + b.trailing_zeros() as usize;
+                    b &= b - 1;
+                    let l = ci * g.h + j;
+                    match pend[l] {
+                        simd::PENDING_ALL => node_one(
+                            g, rules, node, hb, bulk, c0, out_n, out_h, key, counts, true, i, j,
+                        ),
+                        idx => {
+                            // Collision was certain; gravity draws.
+                            let out = rules.pick_counted(
+                                &rules.gravity,
+                                idx as usize,
+                                key,
+                                node_counter(i * g.h + j, EV_GRAVITY),
+                                &mut counts.gravity,
+                            );
+                            let fl = if out & OUT_FLUIDIZE != 0 { FLUID } else { 0 };
+                            out_n[l] = (out & 0x7f) as u8 | fl;
+                            out_h[l] = ((out >> 8) & 0x3f) as u8;
+                        }
                     }
                 }
             }
-        });
+        }
         return vector;
     }
     let _ = simd;
