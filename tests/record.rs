@@ -523,6 +523,50 @@ fn committed_sample_recording_stays_readable() {
 }
 
 #[test]
+fn committed_scheme_2_recording_replays_exactly_while_the_engine_and_rules_are_unchanged() {
+    // `gmlg pile --size 8 --grains 6 --warmup 60 --pg 0.1 --record tests/data/pile_scheme2.mcap
+    // --record-every 4 --record-scale 2`, made under random-number scheme 2. A change of the
+    // engine that alters a replay of these rules fails here; a new rule set or version is
+    // refused by name instead (remake the file then).
+    let p = Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/pile_scheme2.mcap"
+    ));
+    let rec = read(p, false).unwrap();
+    assert_eq!(rec.meta.random_scheme, 2);
+    let r = Rules::builtin(rec.meta.params).unwrap();
+    match check_replayable(&rec, &r) {
+        Ok(()) => {
+            let sum = replay(
+                p,
+                &rec,
+                &r,
+                &ReplayOptions {
+                    grain: None,
+                    verify: true,
+                },
+                &mut [],
+                &|_, _| {},
+            )
+            .unwrap();
+            assert_eq!(sum.hashes_matched as usize, rec.metrics.len());
+            // Every state frame but the key frame each stretch starts from.
+            assert_eq!(
+                (sum.states_matched + sum.stretches) as usize,
+                rec.states.len()
+            );
+        }
+        Err(e) => assert!(
+            matches!(
+                e,
+                RecordingProblem::OtherRules { .. } | RecordingProblem::OtherEngine { .. }
+            ),
+            "{e}"
+        ),
+    }
+}
+
+#[test]
 fn png_of_a_tiny_lattice_has_the_right_size_and_colours() {
     let mut w = World::new(4, 4, false).unwrap();
     for j in 0..4 {
