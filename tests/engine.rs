@@ -467,7 +467,7 @@ fn avx512_passes_give_the_scalar_result() {
     // Dense and sparse gases, periodic and walled, lattices whose height is not a multiple of
     // the 64-node (bonds) or 16-node (nodes) chunk, and one below them, several parameter
     // sets and thread counts: the vector passes (what is certain, column by column, then what
-    // draws in the canonical order) must leave the same state and count the same lookups and
+    // draws, by the scalar code) must leave the same state and count the same lookups and
     // draws as the scalar stages.
     // (width, height, periodic, density, (p_k, p_mu, p_g), threads)
     type Case = (usize, usize, bool, f64, (f64, f64, f64), usize);

@@ -247,8 +247,8 @@ impl Rules {
         Self::pick_draw(&t.prog, e as usize, key.draw(counter))
     }
 
-    /// [`Rules::pick`] with the random number `r` given (a draw kept from an earlier
-    /// update, as support memory does).
+    /// [`Rules::pick`] with the random number `r` given: the support stage's variable, which
+    /// the caller computes or, with support memory, keeps from an earlier update.
     #[inline(always)]
     pub fn pick_with(&self, t: &Lookup, idx: usize, r: u64) -> u32 {
         let e = t.entries[idx];

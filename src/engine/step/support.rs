@@ -220,7 +220,8 @@ fn support_sweep_strips(
 }
 
 /// The full support sweep: by strips when `sweep_strips` allows (in parallel on several
-/// threads), else row by row with the stream of update `update`; with `simd` (the vector
+/// threads), else row by row (a random entry drawing the support variable of (seed, update,
+/// node)); with `simd` (the vector
 /// sweep's scratch) by the AVX-512 sweep where the CPU has it.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn support_full(
