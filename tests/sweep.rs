@@ -636,6 +636,20 @@ fn a_sweep_planned_under_the_earlier_random_scheme_is_refused_before_any_task_ru
         );
     }
     assert!(!d.join("tasks/0000/grains.csv").exists(), "nothing ran");
+    // Its status still lists it, and says why it will not run here.
+    let out = ok(&["sweep", "status", s(&d)]);
+    assert!(
+        out.contains("4 missing")
+            && out.contains("not runnable here:")
+            && out.contains("random-number scheme 1"),
+        "{out}"
+    );
+    let j: serde_json::Value =
+        serde_json::from_str(&ok(&["sweep", "status", s(&d), "--json"])).unwrap();
+    assert_eq!(
+        (j["random_scheme"].as_u64(), j["runnable"].as_bool()),
+        (Some(1), Some(false))
+    );
     let _ = std::fs::remove_dir_all(base);
 }
 

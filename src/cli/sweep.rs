@@ -444,6 +444,7 @@ fn status_cmd(dir: &Path, json: bool) -> Result<ExitCode> {
         println!(
             "{}",
             serde_json::json!({"sweep_id": s.header.sweep_id, "tasks": tasks,
+                "random_scheme": s.header.random_scheme, "runnable": s.check_scheme().is_ok(),
                 "done": count("done"), "running": count("running"), "missing": count("missing"),
                 "failed": count("failed"), "foreign": count("foreign"), "damaged": count("damaged"),
                 "interrupted": count("interrupted")})
@@ -475,5 +476,9 @@ fn status_cmd(dir: &Path, json: bool) -> Result<ExitCode> {
         .map(|(name, what)| format!(", {} {what}", count(name)))
         .collect::<String>()
     );
+    if let Err(e) = s.check_scheme() {
+        // Its tasks can be listed and merged, not run by this gmlg.
+        println!("not runnable here: {e}");
+    }
     Ok(ExitCode::SUCCESS)
 }

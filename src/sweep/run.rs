@@ -125,7 +125,7 @@ impl Sweep {
 
     /// A sweep planned under another random-number scheme is not run at all: its tasks would
     /// draw other numbers than the ones already done.
-    fn check_scheme(&self) -> Result<(), GmlgError> {
+    pub fn check_scheme(&self) -> Result<(), GmlgError> {
         let scheme = crate::engine::rng::RANDOM_SCHEME;
         if self.header.random_scheme == scheme {
             return Ok(());
