@@ -1,7 +1,6 @@
 //! The engine: the lattice state ([`World`]), rule tables bound to parameters ([`Rules`]),
 //! the built-in tables expanded from `rules/` at build time, the random variables (`rng`), and
-//! the update
-//! ([`Stepper::step`]).
+//! the update ([`Stepper::step`]).
 
 pub mod builtin;
 pub(crate) mod geometry;

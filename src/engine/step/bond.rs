@@ -1,7 +1,7 @@
 //! The bond stage: every bond's rule (MODEL.md §5.4, the nine configurations of its two
 //! half-bonds) and streaming, tile by tile, each bond drawing its own variable
-//! (`rng::bond_counter`). Bits that cross into the
-//! next tile's first column go to a spill buffer, so no two tiles write the same byte.
+//! (`rng::bond_counter`). Bits that cross into the next tile's first column go to a spill
+//! buffer, so no two tiles write the same byte.
 
 use super::active::{BLOCK, BlockMask, ON, tile_segments};
 use super::bond_io::{BOND_APPLY, BondIn, ColPlan, TileOut};
@@ -276,34 +276,28 @@ fn bond_fast_d<const D: usize>(
     let (ny, hy) = (mid_n[y], mid_h[y]);
     let od = opp(D);
     let two_sided = hy & SOLID == 0;
-    let code = if two_sided {
+    let input = if two_sided {
         let ys = (((ny >> od) & 1) | (((hy & !ny) >> od) & 1) << 1) as usize;
         // Skipping an empty bond is a jump on the data: worth it where most bonds are empty
         // (a pile's air), not in a dense gas, where the certain empty entry is read instead.
         if xs | ys == 0 && skip_empty && !b.dense {
             return;
         }
-        let by = 36 * (bulk[y] & B_BULK) as usize;
-        let k = lx + base;
-        rules.pick_counted(
-            &rules.bond,
-            xs + 3 * ys + bx + by,
-            b.key,
-            bond_counter(k, D),
-            &mut o.counts,
-        )
+        xs + 3 * ys + bx + 36 * (bulk[y] & B_BULK) as usize
     } else {
         if xs == 0 && skip_empty {
             return;
         }
-        rules.pick_counted(
-            &rules.bond,
-            xs + 3 * SIDE_W as usize + bx,
-            b.key,
-            bond_counter(lx + base, D),
-            &mut o.counts,
-        )
+        xs + 3 * SIDE_W as usize + bx
     };
+    // X (index lx + base) owns the bond in direction D, against Y or the wall.
+    let code = rules.pick_counted(
+        &rules.bond,
+        input,
+        b.key,
+        bond_counter(lx + base, D),
+        &mut o.counts,
+    );
     let a = BOND_APPLY[D][(code & 63) as usize];
     o.n[lx] |= a[0];
     o.h[lx] |= a[1];

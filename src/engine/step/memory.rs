@@ -1,10 +1,11 @@
 //! Support with memory (`memory` in support.rules, and random tables without it, which draw
-//! by node): a random outcome is the support stage's variable of (seed, update, node), so the order in
-//! which nodes are visited does not matter, and (with memory) kept per node with the input
+//! by node): a random outcome is the support stage's variable of the node (`engine::rng`), so
+//! the order in which nodes are visited does not matter, and (with memory) kept per node with the input
 //! of its last evaluation in the world's `SupportMemory`.
 
 use super::bulk::{B_LOOSE, B_NONE, BulkView, support_input};
 use crate::engine::geometry::Geo;
+use crate::engine::rng::{Key, Stage};
 use crate::engine::rules::Rules;
 use crate::engine::world::{NO_INPUT, SupportMemory};
 use crate::ruleset::tables::DET;
@@ -25,26 +26,20 @@ pub(super) fn contact_key(idx: usize) -> u16 {
 pub(super) struct MemCtx<'a> {
     pub(super) rules: &'a Rules,
     pub(super) mode: u8,
-    pub(super) seed: u64,
-    pub(super) update: u64,
+    /// The support stage's key of this update (a node draws its variable `k`).
+    pub(super) key: Key,
     pub(super) last: &'a mut [u16],
     pub(super) revisit: &'a mut Vec<usize>,
     pub(super) draw: &'a mut [u64],
 }
 
 impl<'a> MemCtx<'a> {
-    /// The memory context of update `update` over `mem`'s buffers.
-    pub(super) fn new(
-        rules: &'a Rules,
-        seed: u64,
-        update: u64,
-        mem: &'a mut SupportMemory,
-    ) -> Self {
+    /// The memory context of the update whose support key is `key`, over `mem`'s buffers.
+    pub(super) fn new(rules: &'a Rules, key: Key, mem: &'a mut SupportMemory) -> Self {
         MemCtx {
             rules,
             mode: rules.support_engine_mode(),
-            seed,
-            update,
+            key,
             last: &mut mem.last,
             revisit: &mut mem.revisit,
             draw: &mut mem.draw,
@@ -52,12 +47,10 @@ impl<'a> MemCtx<'a> {
     }
 }
 
-/// The random number of node `k`'s support draw in update `update`: the support stage's
-/// variable `k` (`engine::rng`), so the order in which nodes are visited does not matter.
-#[inline(always)]
-pub(super) fn memory_draw(seed: u64, update: u64, k: usize) -> u64 {
-    use crate::engine::rng::{Key, Stage};
-    Key::new(seed, update, Stage::Support).draw(k as u64)
+/// The support key of update `update`: node k's support draw is its variable `k`.
+#[inline]
+pub(super) fn support_key(seed: u64, update: u64) -> Key {
+    Key::new(seed, update, Stage::Support)
 }
 
 /// Support value of node (i, j) with memory: a certain outcome as always; a random one is
@@ -85,7 +78,7 @@ pub(super) fn support_mem<B: BulkView + ?Sized>(
         let key = contact_key(idx);
         if m.last[k] != key {
             m.last[k] = key;
-            m.draw[k] = memory_draw(m.seed, m.update, k);
+            m.draw[k] = m.key.draw(k as u64);
         }
         let v = m.rules.pick_with(&m.rules.support, idx, m.draw[k]) as u8;
         return if v == 0 { B_LOOSE } else { v };
@@ -102,7 +95,7 @@ pub(super) fn support_mem<B: BulkView + ?Sized>(
             return bulk.at(k);
         }
         m.rules
-            .pick_with(&m.rules.support, idx, memory_draw(m.seed, m.update, k)) as u8
+            .pick_with(&m.rules.support, idx, m.key.draw(k as u64)) as u8
     };
     m.last[k] = idx as u16;
     if v == 0 { B_LOOSE } else { v }
@@ -122,7 +115,7 @@ pub(super) fn support_sweep_mem(
     update: u64,
 ) -> u64 {
     mem.revisit.clear();
-    let mut m = MemCtx::new(rules, seed, update, mem);
+    let mut m = MemCtx::new(rules, support_key(seed, update), mem);
     let mut loose = 0;
     for j in 0..g.h {
         for parity in 0..2 {

@@ -169,11 +169,7 @@ pub(super) fn node_tile(
             for (w, &word) in wb.iter().enumerate() {
                 // Bit r of word w: row 64·w + r (rows past the height never pending).
                 let rows = (g.h - 64 * w).min(64);
-                let mut b = if rows == 64 {
-                    word
-                } else {
-                    word & ((1u64 << rows) - 1)
-                };
+                let mut b = word & (u64::MAX >> (64 - rows));
                 while b != 0 {
                     let j = 64 * w + b.trailing_zeros() as usize;
                     b &= b - 1;

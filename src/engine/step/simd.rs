@@ -10,13 +10,14 @@
 //! What draws a random number (a bond, a node's gravity, or a whole node that persists, is
 //! bulk with movers, draws in collision or lies on the lattice's edge) is marked and done
 //! afterwards by the scalar code, which draws each node's or bond's own variable (`rng`), so
-//! the result is bit-identical with the scalar stages
-//! (`tests/engine.rs`). The scalar code is the portable fallback.
+//! the result is bit-identical with the scalar stages (`tests/engine.rs`). The scalar code
+//! is the portable fallback.
 
 use super::StageCounts;
 use super::bond_io::{BondIn, BondTables, ColPlan, DRAWS, GENERAL, TileOut};
 use super::bulk::B_BULK;
 use crate::engine::geometry::Geo;
+use crate::engine::rng::Key;
 use crate::engine::rules::Rules;
 use crate::engine::world::{GEOM, SOLID};
 use crate::ruleset::lattice::{FLUID, MOVERS, OUT_FLUIDIZE, opp};
@@ -329,7 +330,7 @@ pub(super) unsafe fn support_sweep(
     bulk: &mut [u8],
     rules: &Rules,
     rows: &mut Vec<u8>,
-    redraw: Option<(u64, u64)>,
+    redraw: Option<Key>,
 ) -> u64 {
     let (w, h) = (g.w, g.h);
     let half = [w.div_ceil(2), w / 2];
@@ -471,8 +472,8 @@ unsafe fn support_tables(rules: &Rules, drawn: bool) -> Vec<(__m512i, __m512i)> 
         .collect()
 }
 
-/// The values `v` with each lane of `random` drawn as the scalar sweep draws it (a hash of
-/// seed, update and node, as `support_mem` makes it), from its support input (`low`, and
+/// The values `v` with each lane of `random` drawn as the scalar sweep draws it (the node's
+/// variable of the support key `key`, as `support_mem` draws it), from its support input (`low`, and
 /// `sw` the lower-left class). Lane l is node `first + l * step`.
 ///
 /// # Safety
@@ -481,7 +482,7 @@ unsafe fn support_tables(rules: &Rules, drawn: bool) -> Vec<(__m512i, __m512i)> 
 #[allow(clippy::too_many_arguments)]
 unsafe fn draw_lanes(
     rules: &Rules,
-    (seed, update): (u64, u64),
+    key: Key,
     v: __m512i,
     low: __m512i,
     sw: __m512i,
@@ -500,7 +501,7 @@ unsafe fn draw_lanes(
         let l = bits.trailing_zeros() as usize;
         bits &= bits - 1;
         let x = (sa[l] as usize) << 7 | la[l] as usize;
-        let draw = super::memory::memory_draw(seed, update, first + l * step);
+        let draw = key.draw((first + l * step) as u64);
         va[l] = rules.pick_with(&rules.support, x, draw) as u8;
     }
     unsafe { _mm512_loadu_si512(va.as_ptr() as *const _) }

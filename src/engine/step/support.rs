@@ -4,11 +4,12 @@
 //! incremental sweep of the active region, and the world's support values kept current.
 
 use super::bulk::{B_LOOSE, B_NONE, BulkView, inner_support_index, support_input};
-use super::memory::{MemCtx, contact_key, memory_draw, support_mem, support_sweep_mem};
+use super::memory::{MemCtx, contact_key, support_key, support_mem, support_sweep_mem};
 #[cfg(target_arch = "x86_64")]
 use super::simd;
 use super::{PARALLEL_MIN_NODES, Stepper};
 use crate::engine::geometry::Geo;
+use crate::engine::rng::Key;
 use crate::engine::rules::Rules;
 use crate::engine::world::{GEOM, NO_INPUT, SupportMemory, World};
 use crate::error::GmlgError;
@@ -19,9 +20,9 @@ use std::sync::atomic::{AtomicU8, Ordering::Relaxed};
 use std::time::Instant;
 
 /// Support value of node (i, j) from its own state and its lower neighbours' values. A
-/// random outcome (a random table without memory, `MEMORY_REDRAW`, `redraw` = (seed,
-/// update)) is the node's variable of this update (`memory_draw`), as `support_mem` draws
-/// it; without `redraw` the table is certain.
+/// random outcome (a random table without memory, `MEMORY_REDRAW`, `redraw` = this update's
+/// support key) is the node's variable, as `support_mem` draws it; without `redraw` the
+/// table is certain.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn support_of<B: BulkView + ?Sized>(
@@ -30,7 +31,7 @@ fn support_of<B: BulkView + ?Sized>(
     hb: &[u8],
     bulk: &B,
     rules: &Rules,
-    redraw: Option<(u64, u64)>,
+    redraw: Option<Key>,
     i: usize,
     j: usize,
 ) -> u8 {
@@ -38,8 +39,8 @@ fn support_of<B: BulkView + ?Sized>(
         return B_NONE;
     };
     let v = match redraw {
-        Some((seed, update)) if !Rules::is_det(&rules.support, idx) => {
-            rules.pick_with(&rules.support, idx, memory_draw(seed, update, i * g.h + j))
+        Some(key) if !Rules::is_det(&rules.support, idx) => {
+            rules.pick_with(&rules.support, idx, key.draw((i * g.h + j) as u64))
         }
         _ => {
             assert!(
@@ -87,7 +88,7 @@ fn support_sweep(
     hb: &[u8],
     bulk: &mut [u8],
     rules: &Rules,
-    redraw: Option<(u64, u64)>,
+    redraw: Option<Key>,
 ) -> u64 {
     let mut loose = 0;
     for j in 0..g.h {
@@ -129,7 +130,7 @@ fn sweep_level(
     cells: &[AtomicU8],
     rules: &Rules,
     dense: bool,
-    redraw: Option<(u64, u64)>,
+    redraw: Option<Key>,
     l: usize,
     lo: usize,
     hi: usize,
@@ -171,7 +172,7 @@ fn support_sweep_strips(
     strips: usize,
     parallel: bool,
     dense: bool,
-    redraw: Option<(u64, u64)>,
+    redraw: Option<Key>,
 ) -> u64 {
     assert!(strips >= 1 && g.w >= SWEEP_STRIP * strips);
     // SAFETY: AtomicU8 has the size and alignment of u8, and `bulk` is borrowed exclusively
@@ -220,9 +221,9 @@ fn support_sweep_strips(
 }
 
 /// The full support sweep: by strips when `sweep_strips` allows (in parallel on several
-/// threads), else row by row (a random entry drawing the support variable of (seed, update,
-/// node)); with `simd` (the vector
-/// sweep's scratch) by the AVX-512 sweep where the CPU has it.
+/// threads), else row by row (a random entry drawing the node's support variable of update
+/// `update`); with `simd` (the vector sweep's scratch) by the AVX-512 sweep where the CPU has
+/// it.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn support_full(
     g: Geo,
@@ -237,7 +238,7 @@ pub(super) fn support_full(
 ) -> u64 {
     // A random table without memory draws by node (`MEMORY_REDRAW`): every sweep below
     // gives the same values then, whatever its order.
-    let redraw = (rules.support_engine_mode() == MEMORY_REDRAW).then_some((seed, update));
+    let redraw = (rules.support_engine_mode() == MEMORY_REDRAW).then(|| support_key(seed, update));
     #[cfg(target_arch = "x86_64")]
     if let Some(rows) = simd
         && simd::available()
@@ -273,7 +274,7 @@ fn support_incremental(
     mem_state: &mut SupportMemory,
     loose: &mut u64,
     newly_loose: &mut Vec<usize>,
-    memory: Option<(u64, u64)>,
+    memory: Option<Key>,
 ) {
     let levels = 2 * g.h + 2;
     if sc.buckets.len() != levels {
@@ -314,7 +315,7 @@ fn support_incremental(
             enqueue(sc, k);
         }
     }
-    let mut mem = memory.map(|(seed, update)| MemCtx::new(rules, seed, update, mem_state));
+    let mut mem = memory.map(|key| MemCtx::new(rules, key, mem_state));
     let mut l = lo;
     while l < levels {
         let mut bucket = std::mem::take(&mut sc.buckets[l]);
@@ -409,7 +410,7 @@ impl Stepper {
                 &mut sp.memory,
                 &mut sp.loose,
                 &mut sp.newly_loose,
-                memory.then_some((seed, *update)),
+                memory.then(|| support_key(seed, *update)),
             );
             sp.dirty = dirty;
             sp.dirty.clear();
