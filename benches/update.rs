@@ -1,5 +1,6 @@
 //! Criterion benchmarks: the full GMLG update on a gas (256², 1024², 4096²; 1 and 2
-//! threads), the pile workload in grains (L = 24, 48, 80), and the table lookup alone.
+//! threads), the pile workload in grains (L = 24, 48, 80), the table lookup alone, and the random decisions
+//! of 64 sites under scheme 2 and as scheme 3's bit planes.
 //! `gmlg bench` runs the same workloads with median/min/max and the C yardstick.
 
 use criterion::{Criterion, black_box, criterion_group, criterion_main};
@@ -65,5 +66,40 @@ fn lookup(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, gas_update, pile_grains, lookup);
+/// Random decisions for 64 sites: scheme 2's one variable per site, against scheme 3's bit
+/// planes (ARCHITECTURE.md "Scheme 3"), bit-sliced for a word and lane by lane.
+fn random_planes(c: &mut Criterion) {
+    use gmlg::engine::rng::planes::Planes;
+    use gmlg::engine::rng::{Key, Stage};
+    let key = Key::new(1, 7, Stage::Node);
+    let t = (0.15f64 * 4294967296.0) as u32;
+    let mut g = c.benchmark_group("random decisions of 64 sites");
+    g.bench_function("scheme 2: one variable per site", |b| {
+        let mut w = 0u64;
+        b.iter(|| {
+            w += 1;
+            (0..64u64).fold(0u64, |m, l| {
+                m | (((key.draw(w * 64 + l) >> 32) < t as u64) as u64) << l
+            })
+        })
+    });
+    g.bench_function("bit planes, bit-sliced word", |b| {
+        let mut w = 0u64;
+        b.iter(|| {
+            w += 1;
+            black_box(Planes::new(key, w, 3).word_uniform(u64::MAX, t))
+        })
+    });
+    g.bench_function("bit planes, lane by lane", |b| {
+        let mut w = 0u64;
+        b.iter(|| {
+            w += 1;
+            let p = Planes::new(key, w, 3);
+            (0..64u32).fold(0u64, |m, l| m | (p.lane(l, t) as u64) << l)
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, gas_update, pile_grains, lookup, random_planes);
 criterion_main!(benches);

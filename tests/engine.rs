@@ -733,3 +733,81 @@ fn random_variables_are_uniform_and_uncorrelated_across_neighbouring_addresses()
     seen.dedup();
     assert_eq!(seen.len() as u64, n);
 }
+
+/// Scheme 3's bit planes: a word's bit-sliced decisions are, lane by lane, the decisions a
+/// table engine computes for one lane from the same planes, each against its own threshold;
+/// lanes outside `need` are never set; and the comparison stops at the first plane that
+/// decides every lane.
+#[test]
+fn bit_plane_decisions_of_a_word_equal_the_lanes_decisions_against_their_own_thresholds() {
+    use gmlg::engine::rng::planes::{BITS, Planes};
+    use gmlg::engine::rng::{Key, Stage, splitmix};
+    let key = Key::new(9, 3, Stage::Node);
+    let mut planes_drawn = 0u64;
+    for w in 0..2000u64 {
+        let p = Planes::new(key, w, w % 7);
+        let need = splitmix(w) | splitmix(w + 1);
+        // Per-lane thresholds, some at the ends of the range.
+        let t: Vec<u32> = (0..64)
+            .map(|l| match (w + l) % 9 {
+                0 => 0,
+                1 => u32::MAX,
+                2 => 1 << 31,
+                _ => (splitmix(w * 64 + l) >> 32) as u32,
+            })
+            .collect();
+        let sliced: [u64; BITS as usize] = std::array::from_fn(|b| {
+            (0..64).fold(0u64, |m, l| m | ((((t[l] >> (31 - b)) & 1) as u64) << l))
+        });
+        let (less, drawn) = p.word(need, &sliced);
+        assert!(drawn <= BITS);
+        planes_drawn += drawn as u64;
+        assert_eq!(less & !need, 0, "word {w}: a lane outside need was set");
+        for l in 0..64u32 {
+            if need >> l & 1 != 0 {
+                assert_eq!(
+                    less >> l & 1 != 0,
+                    p.lane(l, t[l as usize]),
+                    "word {w}, lane {l}"
+                );
+            }
+        }
+        assert!(!p.lane(0, 0), "U < 0 is never true");
+        // A threshold of 1/2 is decided by the first plane alone, 0 by none.
+        assert_eq!(p.word_uniform(u64::MAX, 1 << 31), (!p.plane(0), 1));
+        assert_eq!(p.word_uniform(u64::MAX, 0), (0, 0));
+        // One threshold for all lanes: the same decisions as the sliced form.
+        let tu = t[5];
+        let uniform: [u64; BITS as usize] =
+            std::array::from_fn(|b| 0u64.wrapping_sub(((tu >> (31 - b)) & 1) as u64));
+        assert_eq!(p.word_uniform(need, tu).0, p.word(need, &uniform).0);
+    }
+    // About log2(64) + 1.3 planes for a word of 64 lanes; far fewer than 32.
+    let mean = planes_drawn as f64 / 2000.0;
+    assert!(mean > 4.0 && mean < 10.0, "mean planes per word {mean}");
+}
+
+/// A bit-plane decision [U < t] is true with probability t / 2^32: the share of set lanes
+/// over many words, at p_g = 0.15 and at p_mu = 0.5 ± 2^-32, within 6 standard deviations.
+#[test]
+fn bit_plane_decisions_hold_with_their_thresholds_probability() {
+    use gmlg::engine::rng::planes::Planes;
+    use gmlg::engine::rng::{Key, Stage};
+    let key = Key::new(2, 40, Stage::Bond);
+    for p in [0.15f64, 0.5 - 1.0 / 4294967296.0, 0.999] {
+        let t = (p * 4294967296.0) as u32;
+        let words = 20_000u64;
+        let set: u64 = (0..words)
+            .map(|w| {
+                Planes::new(key, w, 5)
+                    .word_uniform(u64::MAX, t)
+                    .0
+                    .count_ones() as u64
+            })
+            .sum();
+        let n = (words * 64) as f64;
+        let share = set as f64 / n;
+        let sd = (p * (1.0 - p) / n).sqrt();
+        assert!((share - p).abs() < 6.0 * sd, "p {p}: share {share}");
+    }
+}
