@@ -811,3 +811,54 @@ fn bit_plane_decisions_hold_with_their_thresholds_probability() {
         assert!((share - p).abs() < 6.0 * sd, "p {p}: share {share}");
     }
 }
+
+/// At heights whose column-major planes alias in the cache (multiples of 1 024) an update's
+/// support sweep runs on a padded copy of the planes; its values are those of the unpadded
+/// sweep (`support_now`), by column strips (W ≥ 64) and row by row, periodic and closed, on a
+/// lattice with a packed bottom layer (bulk and loose nodes both present).
+#[test]
+fn the_padded_support_sweep_gives_the_unpadded_values_at_heights_that_alias() {
+    use gmlg::engine::step::{B_BULK, B_LOOSE, remembered_support, support_now};
+    let rules = Rules::builtin(Params::default()).unwrap();
+    for (w, h, periodic) in [
+        (64, 1024, true),
+        (70, 1024, false),
+        (12, 2048, true),
+        (9, 1024, false),
+    ] {
+        let mut world = if periodic {
+            World::new(w, h, true)
+        } else {
+            World::closed_box(w, h)
+        }
+        .unwrap();
+        world.fill_random(0.02, 0.2, 7).unwrap();
+        // A solid floor (the periodic lattice has none) and a packed layer with holes above
+        // it: pockets, perches and loose grains.
+        for i in 0..w {
+            world.node[i * h] = 0;
+            world.hb[i * h] = gmlg::engine::world::SOLID;
+        }
+        for i in 0..w {
+            for j in 1..300 {
+                let k = i * h + j;
+                if world.hb[k] & gmlg::engine::world::GEOM == 0 && (i * 7 + j * 3) % 11 != 0 {
+                    world.node[k] |= CENTRE;
+                }
+            }
+        }
+        let mut stepper = Stepper::new();
+        for _ in 0..3 {
+            stepper.step(&mut world, &rules, 3);
+        }
+        let (stepped, _) = remembered_support(&world).expect("current after a step");
+        let (fresh, _) = support_now(&world, &rules, 3);
+        assert!(stepped == fresh.as_slice(), "{w}×{h} periodic {periodic}");
+        let bulk = fresh.iter().filter(|&&b| b & B_BULK != 0).count();
+        let loose = fresh.iter().filter(|&&b| b == B_LOOSE).count();
+        assert!(
+            bulk >= w && loose > 0,
+            "{w}×{h}: {bulk} bulk, {loose} loose"
+        );
+    }
+}

@@ -818,7 +818,7 @@ fn work_that_would_not_fit_in_memory_is_refused_before_it_starts_with_the_estima
             &[
                 "gas", "--width", "16384", "--height", "16384", "--steps", "1",
             ],
-            "--width/--height 16384×16384: the lattice needs about 1.8 GiB but",
+            "--width/--height 16384×16384: the lattice needs about 2.5 GiB but",
         ),
         (
             &["silo", "--width", "6000", "--grains", "1", "--out", &out],

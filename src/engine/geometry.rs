@@ -8,6 +8,10 @@ pub(crate) struct Geo {
     pub(crate) w: usize,
     pub(crate) h: usize,
     pub(crate) periodic: bool,
+    /// Column stride of the arrays indexed: `h` for the world's own, more in the support
+    /// sweep's padded copy (`step::support`), which alone reads `s` (in `below` and the
+    /// support input); every other index uses `h`.
+    pub(crate) s: usize,
 }
 
 impl Geo {
@@ -69,6 +73,6 @@ impl Geo {
         } else {
             return Err(true);
         };
-        Ok(ni as usize * self.h + nj as usize)
+        Ok(ni as usize * self.s + nj as usize)
     }
 }

@@ -15,8 +15,10 @@ pub const GEOM: u8 = SOLID | SINK;
 /// Largest lattice accepted (nodes), so a typo cannot ask for all memory.
 pub const MAX_NODES: usize = 1 << 30;
 
-/// Bytes of memory per node a run needs (state, double buffer, bulk values, active-region copy).
-pub const BYTES_PER_NODE: f64 = 7.0;
+/// Bytes of memory per node a run needs at most: state, double buffer, bulk values,
+/// active-region copy, and at heights whose planes alias in the cache the support sweep's
+/// padded copy of the node, half-bond and bulk planes.
+pub const BYTES_PER_NODE: f64 = 10.0;
 
 /// Refuse an experiment box too large for memory before any work, saying how much it would
 /// need: `setting` = `value` asks for a `width` × `height` box, whose run also draws a picture
@@ -166,6 +168,7 @@ impl World {
             w: self.width,
             h: self.height,
             periodic: self.periodic,
+            s: self.height,
         }
     }
 

@@ -57,9 +57,9 @@ pub(super) fn inner_support_index<B: BulkView + ?Sized>(
     let o = i & 1;
     support_index(
         node[k] & FLUID != 0,
-        class_at(node, hb, bulk, k + g.h - 1 + o),
+        class_at(node, hb, bulk, k + g.s - 1 + o),
         class_at(node, hb, bulk, k - 1),
-        class_at(node, hb, bulk, k - g.h - 1 + o),
+        class_at(node, hb, bulk, k - g.s - 1 + o),
     )
 }
 
@@ -91,7 +91,7 @@ pub(super) fn support_input<B: BulkView + ?Sized>(
     i: usize,
     j: usize,
 ) -> Option<usize> {
-    let k = i * g.h + j;
+    let k = i * g.s + j;
     let n = node[k];
     let h = hb[k];
     if h & GEOM != 0 || (n & CENTRE == 0 && h & 0x3f == 0) {

@@ -91,8 +91,8 @@ pub struct StepStats {
 }
 
 /// The scratch buffers of an update: the state after the node stage, the bits the bond stage
-/// spills into the next tile, the active region's copy of its blocks before the update, and
-/// the row-major planes of the AVX-512 support sweep.
+/// spills into the next tile, the active region's copy of its blocks before the update, the
+/// row-major planes of the AVX-512 support sweep and the padded planes of the scalar one.
 #[derive(Clone, Debug, Default)]
 struct Buffers {
     mid_node: Vec<u8>,
@@ -101,6 +101,7 @@ struct Buffers {
     prev_node: Vec<u8>,
     prev_hb: Vec<u8>,
     support_rows: Vec<u8>,
+    support_pad: support::PadPlanes,
 }
 
 /// What updates a [`World`] besides its state: options, caches and counters (rapier's

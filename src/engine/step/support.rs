@@ -39,6 +39,7 @@ fn support_of<B: BulkView + ?Sized>(
         return B_NONE;
     };
     let v = match redraw {
+        // The counter is the node's index in the world (stride h), whatever `g.s`.
         Some(key) if !Rules::is_det(&rules.support, idx) => {
             rules.pick_with(&rules.support, idx, key.draw((i * g.h + j) as u64))
         }
@@ -69,7 +70,7 @@ fn support_det_inner(
     i: usize,
     j: usize,
 ) -> u8 {
-    let k = i * g.h + j;
+    let k = i * g.s + j;
     let (n, h) = (node[k], hb[k]);
     let idx = inner_support_index(g, node, hb, bulk, i, k);
     let e = rules.support.entries[idx];
@@ -96,7 +97,7 @@ fn support_sweep(
             let mut i = parity;
             while i < g.w {
                 let b = support_of(g, node, hb, bulk, rules, redraw, i, j);
-                bulk[i * g.h + j] = b;
+                bulk[i * g.s + j] = b;
                 loose += (b == B_LOOSE) as u64;
                 i += 2;
             }
@@ -149,7 +150,7 @@ fn sweep_level(
         } else {
             support_of(g, node, hb, cells, rules, redraw, i, j)
         };
-        cells[i * g.h + j].store(b, Relaxed);
+        cells[i * g.s + j].store(b, Relaxed);
         loose += (b == B_LOOSE) as u64;
         c += 2;
     }
@@ -220,10 +221,32 @@ fn support_sweep_strips(
     loose
 }
 
+/// Padding rows per column of the support sweep's copy of the planes.
+const PAD_ROWS: usize = 64;
+
+/// Whether the column-major planes of a lattice this high alias in the cache: at a height
+/// that is a multiple of 1 024 bytes the same row of neighbouring columns (and of the three
+/// planes) falls into a few cache sets, and the sweep, which walks a level across columns,
+/// evicts its own lines (ARCHITECTURE.md, "A measured layout problem").
+fn aliases(g: Geo) -> bool {
+    g.h.is_multiple_of(1024)
+}
+
+/// The support sweep's padded copy of the planes (stride h + `PAD_ROWS`), kept between
+/// updates.
+#[derive(Clone, Debug, Default)]
+pub(super) struct PadPlanes {
+    node: Vec<u8>,
+    hb: Vec<u8>,
+    bulk: Vec<u8>,
+}
+
 /// The full support sweep: by strips when `sweep_strips` allows (in parallel on several
 /// threads), else row by row (a random entry drawing the node's support variable of update
 /// `update`); with `simd` (the vector sweep's scratch) by the AVX-512 sweep where the CPU has
-/// it.
+/// it. With `pad`, at a height whose planes alias (`aliases`), the scalar sweeps run on a
+/// copy of the planes with a padded column stride: the same values, the copy costing a few
+/// per cent of the sweep it speeds up.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn support_full(
     g: Geo,
@@ -235,6 +258,7 @@ pub(super) fn support_full(
     update: u64,
     dense: bool,
     simd: Option<&mut Vec<u8>>,
+    pad: Option<&mut PadPlanes>,
 ) -> u64 {
     // A random table without memory draws by node (`MEMORY_REDRAW`): every sweep below
     // gives the same values then, whatever its order.
@@ -248,6 +272,45 @@ pub(super) fn support_full(
         return unsafe { simd::support_sweep(g, node, hb, bulk, rules, rows, redraw) };
     }
     let _ = simd;
+    if let Some(p) = pad
+        && aliases(g)
+    {
+        let s = g.h + PAD_ROWS;
+        let gp = Geo { s, ..g };
+        if p.node.len() != g.w * s {
+            // Rows h..s of a column are never read: a node reads only rows below its own.
+            *p = PadPlanes {
+                node: vec![0; g.w * s],
+                hb: vec![0; g.w * s],
+                bulk: vec![0; g.w * s],
+            };
+        }
+        for (src, dst) in [(node, &mut p.node), (hb, &mut p.hb)] {
+            for (a, z) in src.chunks_exact(g.h).zip(dst.chunks_exact_mut(s)) {
+                z[..g.h].copy_from_slice(a);
+            }
+        }
+        // A full sweep writes every node's value: the copy's old values are never read.
+        let loose = support_scalar(gp, &p.node, &p.hb, &mut p.bulk, rules, dense, redraw);
+        for (z, a) in bulk.chunks_exact_mut(g.h).zip(p.bulk.chunks_exact(s)) {
+            z.copy_from_slice(&a[..g.h]);
+        }
+        return loose;
+    }
+    support_scalar(g, node, hb, bulk, rules, dense, redraw)
+}
+
+/// The scalar full sweeps: by strips when `sweep_strips` allows (in parallel on several
+/// threads), else row by row.
+fn support_scalar(
+    g: Geo,
+    node: &[u8],
+    hb: &[u8],
+    bulk: &mut [u8],
+    rules: &Rules,
+    dense: bool,
+    redraw: Option<Key>,
+) -> u64 {
     let strips = sweep_strips(g, rules);
     if strips >= 1 {
         // A band's strips are a few thousand nodes on a small lattice: not worth a wake-up.
@@ -440,6 +503,7 @@ impl Stepper {
                         *update,
                         self.dense,
                         self.simd.then_some(&mut self.buf.support_rows),
+                        Some(&mut self.buf.support_pad),
                     )
                 };
             sp.dirty.clear();
@@ -493,6 +557,8 @@ impl Stepper {
             w.update,
             self.dense,
             self.simd.then_some(&mut Vec::new()),
+            // Unpadded: a one-off sweep, and the reference the padded one is tested against.
+            None,
         );
         (bulk, loose)
     }
