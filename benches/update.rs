@@ -1,6 +1,6 @@
 //! Criterion benchmarks: the full GMLG update on a gas (256², 1024², 4096²; 1 and 2
-//! threads), the pile workload in grains (L = 24, 48, 80), the table lookup alone, and the random decisions
-//! of 64 sites under scheme 2 and as scheme 3's bit planes.
+//! threads), the pile workload in grains (L = 24, 48, 80), the table lookup alone, and the
+//! random decisions of 64 sites under scheme 2 and as scheme 3's bit planes.
 //! `gmlg bench` runs the same workloads with median/min/max and the C yardstick.
 
 use criterion::{Criterion, black_box, criterion_group, criterion_main};

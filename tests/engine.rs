@@ -788,7 +788,8 @@ fn bit_plane_decisions_of_a_word_equal_the_lanes_decisions_against_their_own_thr
 }
 
 /// A bit-plane decision [U < t] is true with probability t / 2^32: the share of set lanes
-/// over many words, at p_g = 0.15 and at p_mu = 0.5 ± 2^-32, within 6 standard deviations.
+/// over many words within 6 standard deviations, at 0.15, just under 1/2 (every lower bit of
+/// the threshold set: the longest comparisons) and 0.999.
 #[test]
 fn bit_plane_decisions_hold_with_their_thresholds_probability() {
     use gmlg::engine::rng::planes::Planes;

@@ -89,9 +89,8 @@ pub fn bond_counter(k: usize, d: usize) -> u64 {
 /// [U < t] with a 32-bit threshold t, where bit 31 − b of U is bit `l` of plane b, a 64-bit
 /// value drawn for (word, slot, b). So one plane serves 64 lanes, and a bit-sliced engine
 /// compares U with t bit-serially, most significant bit first, for all lanes at once,
-/// stopping at the first plane where every lane's U and t differ (on average after about
-/// 7 planes for 64 lanes; 2 for one lane); a table engine computes the same decision for one
-/// lane from the same planes.
+/// stopping once every lane is decided (on average after about 7 planes for 64 lanes; 2 for
+/// one lane); a table engine computes the same decision for one lane from the same planes.
 pub mod planes {
     use super::{Key, splitmix};
 
