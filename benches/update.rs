@@ -1,6 +1,7 @@
 //! Criterion benchmarks: the full GMLG update on a gas (256², 1024², 4096²; 1 and 2
 //! threads), the pile workload in grains (L = 24, 48, 80), the table lookup alone, and the
-//! random decisions of 64 sites under scheme 2 and as scheme 3's bit planes.
+//! random decisions of 64 sites under scheme 2 and as scheme 3's bit planes, and the rule
+//! circuits against table lookups for 64 sites.
 //! `gmlg bench` runs the same workloads with median/min/max and the C yardstick.
 
 use criterion::{Criterion, black_box, criterion_group, criterion_main};
@@ -101,5 +102,61 @@ fn random_planes(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, gas_update, pile_grains, lookup, random_planes);
+/// One family applied to 64 sites: the rule circuit's straight-line code from build.rs on one
+/// word of bit planes, its interpreter, and 64 table lookups (`Rules::pick_with`, a random
+/// variable per site) on valid inputs (ARCHITECTURE.md "Rule circuits").
+fn circuits(c: &mut Criterion) {
+    use gmlg::engine::builtin;
+    let rules = Rules::builtin(Params::default()).unwrap();
+    let lookups = [&rules.collision, &rules.friction, &rules.gravity];
+    let mut g = c.benchmark_group("rule circuits, 64 sites");
+    for (k, (name, f)) in builtin::tables().families().into_iter().take(3).enumerate() {
+        let circuit = &builtin::circuits()[k];
+        let valid: Vec<usize> = (0..f.entries.len())
+            .filter(|&i| f.entries[i] != u32::MAX)
+            .step_by(7)
+            .take(64)
+            .collect();
+        let mut s = 1u64;
+        let planes: Vec<u64> = (0..circuit.n_vars())
+            .map(|_| {
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                s
+            })
+            .collect();
+        let mut out = vec![0u64; circuit.outputs.len()];
+        g.bench_function(format!("{name}: circuit, straight-line code"), |b| {
+            b.iter(|| {
+                builtin::eval_circuit(k, black_box(&planes), &mut out);
+                out[0]
+            })
+        });
+        g.bench_function(format!("{name}: circuit, interpreted"), |b| {
+            b.iter(|| circuit.eval_planes(black_box(&planes))[0])
+        });
+        g.bench_function(format!("{name}: 64 table lookups"), |b| {
+            let mut r = 0u64;
+            b.iter(|| {
+                let mut acc = 0u32;
+                for &i in &valid {
+                    r = r.wrapping_add(0x9e3779b97f4a7c15);
+                    acc ^= rules.pick_with(lookups[k], black_box(i), r);
+                }
+                acc
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(
+    benches,
+    gas_update,
+    pile_grains,
+    lookup,
+    random_planes,
+    circuits
+);
 criterion_main!(benches);

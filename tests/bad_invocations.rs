@@ -514,6 +514,7 @@ fn usage(t: &mut Table, i: &Inputs) {
         &["gas"], &["pile", "--out", &out], &["silo", "--out", &out], &["gates"],
         &["reproduce", "--out", &out], &["bench"], &["rules", "check"], &["rules", "show", "N"],
         &["rules", "dump"], &["rules", "diff", &empty, &empty], &["rules", "audit"],
+        &["rules", "circuits"],
         &["sweep", "plan"], &["sweep", "run", &plan], &["sweep", "local", &plan],
         &["sweep", "submit", &plan], &["sweep", "status", &plan], &["sweep", "merge", &plan],
         &["analyze", &empty, "--out", &out], &["replay", &good],

@@ -125,6 +125,46 @@ fn rules_check_show_dump_diff_audit() {
     let (c, out, _) = gmlg(&["rules", "audit", "--rules", base.to_str().unwrap()]);
     assert_eq!(c, 0);
     assert!(out.contains("set_off"), "{out}");
+    // The circuits of the built-in rules, as JSON, and of the edited copy, checked at run time:
+    // the elastic head-on bond has other outcomes, so another bond circuit.
+    let circuits = |extra: &[&str]| {
+        let mut a = vec!["rules", "circuits", "--json"];
+        a.extend_from_slice(extra);
+        let (c, out, err) = gmlg(&a);
+        assert_eq!(c, 0, "{err}");
+        let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+        let fams: Vec<(String, String)> = v
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|f| {
+                (
+                    f["family"].as_str().unwrap().to_string(),
+                    f["fnv1a"].as_str().unwrap().to_string(),
+                )
+            })
+            .collect();
+        fams
+    };
+    let builtin = circuits(&[]);
+    let names: Vec<&str> = builtin.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(
+        names,
+        ["collision", "friction", "gravity", "bond", "support"]
+    );
+    assert!(builtin.iter().all(|(_, h)| h.len() == 16), "{builtin:?}");
+    let (b, e) = (
+        circuits(&["--rules", base.to_str().unwrap()]),
+        circuits(&["--rules", dir.to_str().unwrap()]),
+    );
+    assert_eq!(b[..3], e[..3], "only the bond table changed");
+    assert_ne!(b[3], e[3], "the elastic bond gives the same circuit");
+    let (c, out, _) = gmlg(&["rules", "circuits"]);
+    assert_eq!(c, 0);
+    assert!(
+        out.contains("checked on every care point") && out.contains("total"),
+        "{out}"
+    );
     // A broken copy: exit 1 with file:line:col and a caret.
     std::fs::write(dir.join("bond.rules"), "family bond\ncase a\n  when M Q\n").unwrap();
     let (c, _, err) = gmlg(&["rules", "check", "--rules", dir.to_str().unwrap()]);

@@ -113,6 +113,20 @@ support family it is 'SE S SW' classes (none solid bulk fbulk perched fperched),
         #[arg(long, value_name = "DIR")]
         rules: Option<PathBuf>,
     },
+    /// Each family's rule circuit (a shared BDD over bit planes, one multiplexer per node, that
+    /// maps input bits and the branch and outcome numbers of the random choice to the outcome
+    /// bits): its size, word operations, depth, and the check on every care point of the table.
+    #[command(
+        after_help = "Without --rules: the circuits build.rs synthesized from rules/ (and refused to emit unless they reproduced the tables). With --rules DIR: synthesized and checked now, by the same code. Operations count a multiplexer as 3 word operations (and, and-not, or) on 64 sites at once; 'per site' divides by 64. See ARCHITECTURE.md, 'Rule circuits'."
+    )]
+    Circuits {
+        /// Rule directory (default: the built-in circuits).
+        #[arg(long, value_name = "DIR")]
+        rules: Option<PathBuf>,
+        /// Print JSON (one object per family) instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 pub fn default_dir() -> PathBuf {
@@ -305,6 +319,7 @@ pub fn run(c: RulesCmd) -> Result<ExitCode> {
         } => dump_cmd(format, rules, family),
         RulesCmd::Diff { a, b } => diff_cmd(&a, &b),
         RulesCmd::Audit { rules } => audit_cmd(rules),
+        RulesCmd::Circuits { rules, json } => circuits_cmd(rules, json),
     }
 }
 
@@ -595,5 +610,107 @@ fn audit_cmd(rules: Option<PathBuf>) -> Result<ExitCode> {
     for (k, n) in per {
         println!("  {n:>5}  {k}");
     }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn circuits_cmd(rules: Option<PathBuf>, json: bool) -> Result<ExitCode> {
+    use gmlg::ruleset::circuit::Circuit;
+    let (what, tables, circuits) = match rules {
+        Some(d) => {
+            rules_dir("--rules ", &d)?;
+            let c = compile(&d)?;
+            let circuits: Vec<Circuit> = c
+                .tables
+                .families()
+                .iter()
+                .map(|(_, f)| Circuit::synthesize(f))
+                .collect();
+            (d.display().to_string(), c.tables, circuits)
+        }
+        None => (
+            "built-in (synthesized by build.rs from rules/)".to_string(),
+            gmlg::engine::builtin::tables().clone(),
+            gmlg::engine::builtin::circuits().to_vec(),
+        ),
+    };
+    let mut rows = Vec::new();
+    for ((name, f), c) in tables.families().into_iter().zip(&circuits) {
+        if let Err(m) = c.check(f) {
+            return Err(Failure {
+                msg: format!("{what}: the {name} circuit does not reproduce its table: {m}"),
+                code: 1,
+            }
+            .into());
+        }
+        rows.push((name, c, Circuit::care_points(f)));
+    }
+    if json {
+        let v: Vec<serde_json::Value> = rows
+            .iter()
+            .map(|(name, c, care)| {
+                serde_json::json!({
+                    "family": name,
+                    "nodes": c.nodes.len(),
+                    "operations": c.operations(),
+                    "depth": c.depth(),
+                    "input_bits": c.input_bits,
+                    "branch_bits": c.branch_bits,
+                    "pick_bits": c.pick_bits,
+                    "outputs": c.outputs.len(),
+                    "care_points_checked": care,
+                    "fnv1a": format!("{:016x}", gmlg::ruleset::tables::fnv1a(
+                        &c.to_words().iter().flat_map(|w| w.to_le_bytes()).collect::<Vec<u8>>()
+                    )),
+                })
+            })
+            .collect();
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(ExitCode::SUCCESS);
+    }
+    println!(
+        "{what}: rule circuits (rules hash {:016x}), each checked on every care point of its table",
+        tables.rules_hash()
+    );
+    println!(
+        "  {:<10} {:>21} {:>6} {:>11} {:>9} {:>6} {:>8} {:>12}",
+        "family",
+        "variables (in+br+out)",
+        "nodes",
+        "operations",
+        "per site",
+        "depth",
+        "outputs",
+        "care points"
+    );
+    let (mut nodes, mut ops) = (0, 0);
+    for (name, c, care) in &rows {
+        nodes += c.nodes.len();
+        ops += c.operations();
+        println!(
+            "  {:<10} {:>21} {:>6} {:>11} {:>9.1} {:>6} {:>8} {:>12}",
+            name,
+            format!(
+                "{} ({}+{}+{})",
+                c.n_vars(),
+                c.input_bits,
+                c.branch_bits,
+                c.pick_bits
+            ),
+            c.nodes.len(),
+            c.operations(),
+            c.operations() as f64 / 64.0,
+            c.depth(),
+            c.outputs.len(),
+            care
+        );
+    }
+    println!(
+        "  {:<10} {:>21} {:>6} {:>11} {:>9.1}",
+        "total",
+        "",
+        nodes,
+        ops,
+        ops as f64 / 64.0
+    );
     Ok(ExitCode::SUCCESS)
 }

@@ -6,6 +6,7 @@ mod generated {
     include!(concat!(env!("OUT_DIR"), "/tables.rs"));
 }
 
+use crate::ruleset::circuit::Circuit;
 use crate::ruleset::poly::{Poly, Rat};
 use crate::ruleset::{FamilyTable, RULE_FILES, TableSet};
 use std::sync::OnceLock;
@@ -60,4 +61,32 @@ pub fn tables() -> &'static TableSet {
 /// Version of the generator that produced the built-in tables.
 pub fn generator() -> &'static str {
     generated::GENERATOR
+}
+
+/// The built-in rule circuits, in family order (synthesized and checked by build.rs).
+pub fn circuits() -> &'static [Circuit; 5] {
+    static C: OnceLock<[Circuit; 5]> = OnceLock::new();
+    C.get_or_init(|| {
+        generated::CIRCUITS.map(|w| Circuit::from_words(w).expect("build.rs wrote a circuit"))
+    })
+}
+
+/// Evaluate a built-in family's circuit (family order of `TableSet::families`) with its
+/// straight-line code from build.rs: `planes` one word per variable, `out` one per output.
+pub fn eval_circuit(family: usize, planes: &[u64], out: &mut [u64]) {
+    fn run<const V: usize, const O: usize>(
+        f: fn(&[u64; V]) -> [u64; O],
+        planes: &[u64],
+        out: &mut [u64],
+    ) {
+        let v: &[u64; V] = planes.try_into().expect("one plane per variable");
+        out.copy_from_slice(&f(v));
+    }
+    match family {
+        0 => run(generated::collision_circuit, planes, out),
+        1 => run(generated::friction_circuit, planes, out),
+        2 => run(generated::gravity_circuit, planes, out),
+        3 => run(generated::bond_circuit, planes, out),
+        _ => run(generated::support_circuit, planes, out),
+    }
 }

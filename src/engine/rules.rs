@@ -100,36 +100,49 @@ fn loose_identity(set: &TableSet) -> bool {
     collision && gravity
 }
 
-/// Resolve the branch program at `off` of a family's `prog` (branch count, then per branch a
-/// header `expression | n << 16` and n outcomes) for thresholds `thr` into `out` (format of
-/// `Lookup::prog`); returns its offset. The choice it gives for a random draw is the one the
-/// program gives: the first branch of non-zero probability whose cumulative threshold exceeds
-/// the draw, else the last branch of non-zero probability, else the first branch.
-fn resolve(src: &[u32], mut off: usize, thr: &[u64], out: &mut Vec<u32>) -> u32 {
+/// The branches of the program at `off` of a family's `prog` (branch count, then per branch a
+/// header `expression | n << 16` and n outcomes) that a draw can choose at thresholds `thr`:
+/// (cumulative threshold, the branch's number in the program, its outcomes). The choice for a
+/// draw is the first of them whose cumulative threshold exceeds the draw, else the last; a
+/// branch of probability zero is never chosen, nor one after the cumulative threshold reached
+/// 1; when every branch has probability zero the first is kept.
+fn chosen_branches<'a>(
+    src: &'a [u32],
+    mut off: usize,
+    thr: &[u64],
+) -> Vec<(u64, usize, &'a [u32])> {
     let nb = src[off] as usize;
     off += 1;
-    let mut kept: Vec<(u64, &[u32])> = Vec::new();
+    let mut kept: Vec<(u64, usize, &[u32])> = Vec::new();
     let mut first: Option<&[u32]> = None;
     let mut cum = 0u64;
-    for _ in 0..nb {
+    for b in 0..nb {
         let h = src[off];
         let n = (h >> 16) as usize;
         let outs = &src[off + 1..off + 1 + n];
         first.get_or_insert(outs);
         let t = thr[(h & 0xffff) as usize];
-        if t > 0 && kept.last().is_none_or(|&(c, _)| c < ONE) {
+        if t > 0 && kept.last().is_none_or(|&(c, _, _)| c < ONE) {
             cum += t;
-            kept.push((cum, outs));
+            kept.push((cum, b, outs));
         }
         off += 1 + n;
     }
     if kept.is_empty() {
-        kept.push((ONE, first.expect("a branch program has a branch")));
+        kept.push((ONE, 0, first.expect("a branch program has a branch")));
     }
+    kept
+}
+
+/// Resolve the branch program at `off` of a family's `prog` for thresholds `thr` into `out`
+/// (format of `Lookup::prog`); returns its offset. The choice it gives for a random draw is
+/// [`chosen_branches`]'s.
+fn resolve(src: &[u32], off: usize, thr: &[u64], out: &mut Vec<u32>) -> u32 {
+    let kept = chosen_branches(src, off, thr);
     let at = out.len() as u32;
     out.push(kept.len() as u32);
     let m = kept.len();
-    for (b, (c, outs)) in kept.into_iter().enumerate() {
+    for (b, (c, _, outs)) in kept.into_iter().enumerate() {
         if b + 1 < m {
             out.push(c as u32);
         }
@@ -137,6 +150,25 @@ fn resolve(src: &[u32], mut off: usize, thr: &[u64], out: &mut Vec<u32>) -> u32 
         out.extend_from_slice(outs);
     }
     at
+}
+
+/// The branch and outcome numbers, in the table's own numbering (what a rule circuit takes
+/// as its choice inputs, `ruleset::circuit`), of the outcome that the random variable `r`
+/// picks from `entry` of `table` at thresholds `thr`: the same outcome as [`Rules::pick`]
+/// (the branch from the high half of `r`, the outcome inside it from the low half). A certain
+/// entry is branch 0, outcome 0.
+pub fn choice(table: &FamilyTable, entry: u32, thr: &[u64], r: u64) -> (usize, usize) {
+    if entry & DET != 0 {
+        return (0, 0);
+    }
+    let hi = r >> 32;
+    let lo = r & 0xffff_ffff;
+    let kept = chosen_branches(&table.prog, entry as usize, thr);
+    let &(_, b, outs) = kept
+        .iter()
+        .find(|(c, _, _)| hi < *c)
+        .unwrap_or_else(|| kept.last().expect("a kept branch"));
+    (b, ((lo * outs.len() as u64) >> 32) as usize)
 }
 
 /// A table set with thresholds for one set of parameter values.

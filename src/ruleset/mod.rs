@@ -7,12 +7,14 @@
 //! The flow: `parse` reads a file into its syntax tree, `expand` expands it under its
 //! symmetries, validates it and encodes it (`tables` is the encoding, `lattice` and `poly`
 //! the quantities and exact probabilities both use); `compile` does this for a rule set's five
-//! files. `audit` holds the tools that draw, dump, diff and audit a compiled set.
+//! files. `audit` holds the tools that draw, dump, diff and audit a compiled set; `circuit`
+//! turns a table into a checked boolean circuit over bit planes.
 
 // Loops over the six directions index several arrays at once; an index reads clearest.
 #![allow(clippy::needless_range_loop)]
 
 pub mod audit;
+pub mod circuit;
 pub mod expand;
 pub mod lattice;
 pub mod parse;
