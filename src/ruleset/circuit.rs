@@ -77,6 +77,17 @@ pub struct Circuit {
     pub outputs: Vec<(u8, u32)>,
 }
 
+/// A point where a function is specified: its input, branch and outcome numbers, and the
+/// outcome code there (for circuits of tables other than a family's, see
+/// [`Circuit::synthesize_points`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CarePoint {
+    pub input: u32,
+    pub branch: u32,
+    pub pick: u32,
+    pub code: u32,
+}
+
 /// A care point: the values of the variables (bit i = variable `Var` at code order, see
 /// [`Circuit::assignment`]) and the outcome code.
 #[derive(Clone, Copy)]
@@ -103,6 +114,24 @@ fn bits_for(n: usize) -> u8 {
 }
 
 impl CareSet {
+    fn of_points(input_bits: u8, branch_bits: u8, pick_bits: u8, pts: &[CarePoint]) -> CareSet {
+        let points = pts
+            .iter()
+            .map(|p| Point {
+                vars: p.input as u64
+                    | (p.branch as u64) << input_bits
+                    | (p.pick as u64) << (input_bits + branch_bits),
+                code: p.code,
+            })
+            .collect();
+        CareSet {
+            input_bits,
+            branch_bits,
+            pick_bits,
+            points,
+        }
+    }
+
     fn of(table: &FamilyTable) -> CareSet {
         let input_bits = bits_for(table.entries.len());
         // Per possible input: its branches (expression, outcomes).
@@ -387,6 +416,23 @@ fn candidate_orders(cs: &CareSet) -> Vec<Vec<Var>> {
         .chain((h..ib).rev())
         .map(Var::Input)
         .collect();
+    // By direction: for each pair of opposite directions d, d + 3, the bits d (mover),
+    // 7 + d (half-bond rest) and 13 + d (a context bit, or a per-mover decision bit), then
+    // the rest of the index: the bits that interact in a node's logic sit together.
+    let mut by_dir: Vec<Var> = Vec::new();
+    for d in [0u8, 3, 1, 4, 2, 5] {
+        by_dir.extend(
+            [d, 7 + d, 13 + d]
+                .into_iter()
+                .filter(|&k| k < ib)
+                .map(Var::Input),
+        );
+    }
+    let rest: Vec<Var> = (0..ib)
+        .map(Var::Input)
+        .filter(|v| !by_dir.contains(v))
+        .collect();
+    by_dir.extend(rest);
     let cat = |a: &[Var], b: &[Var]| [a, b].concat();
     vec![
         cat(&inputs_hi, &choice),
@@ -394,6 +440,8 @@ fn candidate_orders(cs: &CareSet) -> Vec<Vec<Var>> {
         cat(&node_first, &choice),
         cat(&choice, &inputs_hi),
         cat(&choice, &inputs_lo),
+        cat(&by_dir, &choice),
+        cat(&choice, &by_dir),
     ]
 }
 
@@ -421,6 +469,24 @@ impl Circuit {
     /// The smallest circuit of the orders tried for a family's table.
     pub fn synthesize(table: &FamilyTable) -> Circuit {
         let cs = CareSet::of(table);
+        candidate_orders(&cs)
+            .iter()
+            .map(|o| synthesize_order(&cs, o))
+            .min_by_key(|c| c.nodes.len())
+            .expect("at least one order")
+    }
+
+    /// The smallest circuit of the orders tried for a function given on `points` (inputs of
+    /// `input_bits` bits, branch and outcome numbers of `branch_bits` and `pick_bits`), every
+    /// other point a don't-care: the synthesis of [`Circuit::synthesize`] for a table in
+    /// another form (e.g. with one decision bit per mover as its input).
+    pub fn synthesize_points(
+        input_bits: u8,
+        branch_bits: u8,
+        pick_bits: u8,
+        points: &[CarePoint],
+    ) -> Circuit {
+        let cs = CareSet::of_points(input_bits, branch_bits, pick_bits, points);
         candidate_orders(&cs)
             .iter()
             .map(|o| synthesize_order(&cs, o))
