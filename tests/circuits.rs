@@ -6,7 +6,7 @@ mod common;
 
 use gmlg::engine::builtin;
 use gmlg::engine::rules::{Lookup, choice};
-use gmlg::ruleset::circuit::{Circuit, FALSE};
+use gmlg::ruleset::circuit::{Circuit, FALSE, Mismatch};
 use gmlg::ruleset::tables::{DET, INVALID};
 use gmlg::ruleset::{FamilyTable, compile_dir};
 use gmlg::{Params, Rules};
@@ -86,8 +86,11 @@ fn the_check_fails_when_one_output_bit_of_a_circuit_is_cut_to_zero() {
             let m = cut.check(f).expect_err(&format!(
                 "{name}: output bit {bit} cut to 0 passed the check"
             ));
+            let Mismatch::Outcome { table, circuit, .. } = m else {
+                panic!("{name}: {m}");
+            };
             assert!(
-                m.table >> bit & 1 == 1 && m.circuit >> bit & 1 == 0,
+                table >> bit & 1 == 1 && circuit >> bit & 1 == 0,
                 "{name}: {m}"
             );
         }
@@ -201,4 +204,18 @@ fn a_certain_entry_is_branch_zero_outcome_zero_whatever_the_variable() {
     for r in [0, u64::MAX, 0x8000_0000_0000_0000] {
         assert_eq!(choice(f, f.entries[x], &rules.thr, r), (0, 0));
     }
+}
+
+#[test]
+fn a_circuit_checked_against_a_table_of_another_shape_is_refused_as_such() {
+    let t = builtin::tables();
+    let bond = &builtin::circuits()[3];
+    let m = bond
+        .check(&t.collision)
+        .expect_err("the bond circuit passed collision's check");
+    assert!(matches!(m, Mismatch::Shape { .. }), "{m}");
+    assert!(
+        m.to_string().contains("(input, branch, outcome) bits"),
+        "{m}"
+    );
 }

@@ -88,8 +88,8 @@ pub struct CarePoint {
     pub code: u32,
 }
 
-/// A care point: the values of the variables (bit i = variable `Var` at code order, see
-/// [`Circuit::assignment`]) and the outcome code.
+/// A care point in the canonical numbering of a [`CareSet`]: the input's bits from bit 0, the
+/// branch number's from `input_bits`, the outcome number's after them; and the outcome code.
 #[derive(Clone, Copy)]
 struct Point {
     vars: u64,
@@ -153,24 +153,20 @@ impl CareSet {
             }
             per_input.push((x, br));
         }
-        let (branch_bits, pick_bits) = (bits_for(max_b), bits_for(max_o));
         let mut points = Vec::new();
         for (x, br) in per_input {
             for (b, (_, outs)) in br.iter().enumerate() {
                 for (o, &code) in outs.iter().enumerate() {
-                    let vars = x as u64
-                        | (b as u64) << input_bits
-                        | (o as u64) << (input_bits + branch_bits);
-                    points.push(Point { vars, code });
+                    points.push(CarePoint {
+                        input: x as u32,
+                        branch: b as u32,
+                        pick: o as u32,
+                        code,
+                    });
                 }
             }
         }
-        CareSet {
-            input_bits,
-            branch_bits,
-            pick_bits,
-            points,
-        }
+        CareSet::of_points(input_bits, bits_for(max_b), bits_for(max_o), &points)
     }
 
     fn bit_of(&self, var: Var) -> u8 {
@@ -445,33 +441,55 @@ fn candidate_orders(cs: &CareSet) -> Vec<Vec<Var>> {
     ]
 }
 
-/// A circuit mismatch found by [`Circuit::check`].
+/// What [`Circuit::check`] found wrong.
 #[derive(Clone, Debug, PartialEq, Eq)]
-pub struct Mismatch {
-    pub input: usize,
-    pub branch: usize,
-    pub pick: usize,
-    pub table: u32,
-    pub circuit: u32,
+pub enum Mismatch {
+    /// The circuit was made for a table with other numbers of (input, branch, outcome) bits.
+    Shape {
+        table: (u8, u8, u8),
+        circuit: (u8, u8, u8),
+    },
+    /// At this care point the circuit gives another outcome code than the table.
+    Outcome {
+        input: usize,
+        branch: usize,
+        pick: usize,
+        table: u32,
+        circuit: u32,
+    },
 }
 
 impl std::fmt::Display for Mismatch {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "input {} branch {} outcome {}: the table gives {:#x}, the circuit {:#x}",
-            self.input, self.branch, self.pick, self.table, self.circuit
-        )
+        match self {
+            Mismatch::Shape { table, circuit } => write!(
+                f,
+                "the table has {table:?} (input, branch, outcome) bits, the circuit {circuit:?}"
+            ),
+            Mismatch::Outcome {
+                input,
+                branch,
+                pick,
+                table,
+                circuit,
+            } => write!(
+                f,
+                "input {input} branch {branch} outcome {pick}: the table gives {table:#x}, the circuit {circuit:#x}"
+            ),
+        }
     }
 }
 
 impl Circuit {
     /// The smallest circuit of the orders tried for a family's table.
     pub fn synthesize(table: &FamilyTable) -> Circuit {
-        let cs = CareSet::of(table);
-        candidate_orders(&cs)
+        Circuit::smallest(&CareSet::of(table))
+    }
+
+    fn smallest(cs: &CareSet) -> Circuit {
+        candidate_orders(cs)
             .iter()
-            .map(|o| synthesize_order(&cs, o))
+            .map(|o| synthesize_order(cs, o))
             .min_by_key(|c| c.nodes.len())
             .expect("at least one order")
     }
@@ -486,12 +504,12 @@ impl Circuit {
         pick_bits: u8,
         points: &[CarePoint],
     ) -> Circuit {
-        let cs = CareSet::of_points(input_bits, branch_bits, pick_bits, points);
-        candidate_orders(&cs)
-            .iter()
-            .map(|o| synthesize_order(&cs, o))
-            .min_by_key(|c| c.nodes.len())
-            .expect("at least one order")
+        Circuit::smallest(&CareSet::of_points(
+            input_bits,
+            branch_bits,
+            pick_bits,
+            points,
+        ))
     }
 
     /// Number of variables (one bit plane each).
@@ -547,20 +565,12 @@ impl Circuit {
     /// branch and outcome of its entry), 64 points per bit-sliced evaluation.
     pub fn check(&self, table: &FamilyTable) -> Result<(), Mismatch> {
         let cs = CareSet::of(table);
-        if (cs.input_bits, cs.branch_bits, cs.pick_bits)
-            != (self.input_bits, self.branch_bits, self.pick_bits)
-        {
-            let p = cs
-                .points
-                .first()
-                .copied()
-                .unwrap_or(Point { vars: 0, code: 0 });
-            return Err(Mismatch {
-                input: (p.vars & ((1 << cs.input_bits) - 1)) as usize,
-                branch: 0,
-                pick: 0,
-                table: p.code,
-                circuit: u32::MAX,
+        let shape = (cs.input_bits, cs.branch_bits, cs.pick_bits);
+        let own = (self.input_bits, self.branch_bits, self.pick_bits);
+        if shape != own {
+            return Err(Mismatch::Shape {
+                table: shape,
+                circuit: own,
             });
         }
         let split = |p: &Point| {
@@ -586,7 +596,7 @@ impl Circuit {
                 }
                 if code != p.code {
                     let (input, branch, pick) = split(p);
-                    return Err(Mismatch {
+                    return Err(Mismatch::Outcome {
                         input,
                         branch,
                         pick,
