@@ -527,3 +527,35 @@ fn the_silo_drift_tells_a_rising_slope_from_steady_filling() {
     let rise = angles(&series(&|i| 50.0 + 0.02 * i as f64)).unwrap();
     assert!((rise.drift - 2.8).abs() < 0.05, "{rise:?}");
 }
+
+#[test]
+fn a_checkpoint_needs_no_more_memory_per_node_than_the_pile_memory_check_counts() {
+    use gmlg::experiments::pile::CHECKPOINT_BYTES_PER_NODE;
+    // The worst case: support `memory contacts`, whose checkpoint carries each node's random
+    // number besides its support value.
+    let dir = common::rule_set(
+        "checkpoint-bytes",
+        &[(
+            "support.rules",
+            "support-random-perch-memory-contacts.rules",
+        )],
+    );
+    let r = Rules::from_dir(&dir, Params::default()).unwrap();
+    let mut p = Pile::new(PileConfig::new(12, 4)).unwrap();
+    for _ in 0..60 {
+        p.drop_grain(&r).unwrap();
+    }
+    let c = p.checkpoint(&r, serde_json::json!({}), 0, 0);
+    assert!(c.support_draws_hex.is_some() && c.support_hex.is_some());
+    let nodes = (p.world.width * p.world.height) as u64;
+    let body = serde_json::to_string(&c).unwrap().len() as u64;
+    // One of the three copies the check counts, plus the fields that do not grow with the box.
+    assert!(
+        body <= nodes * CHECKPOINT_BYTES_PER_NODE / 3 + 4096,
+        "{body} bytes for {nodes} nodes"
+    );
+    assert!(
+        body >= nodes * (CHECKPOINT_BYTES_PER_NODE / 3),
+        "the bound is not tight: {body}"
+    );
+}

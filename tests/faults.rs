@@ -824,6 +824,11 @@ fn work_that_would_not_fit_in_memory_is_refused_before_it_starts_with_the_estima
             &["silo", "--width", "6000", "--grains", "1", "--out", &out],
             "--width 6000: the 6002×9014 box needs about",
         ),
+        // 2.4·10⁷ nodes: 0.2 GiB of lattice, but a checkpoint's text on top.
+        (
+            &["pile", "--size", "4000", "--grains", "1", "--out", &out],
+            "--size 4000: the 4002×",
+        ),
         (
             &[
                 "gas",

@@ -21,13 +21,13 @@ pub const MAX_NODES: usize = 1 << 30;
 pub const BYTES_PER_NODE: f64 = 10.0;
 
 /// Refuse an experiment box too large for memory before any work, saying how much it would
-/// need: `setting` = `value` asks for a `width` × `height` box, whose run also draws a picture
-/// of `picture_bytes`.
+/// need: `setting` = `value` asks for a `width` × `height` box, whose run also holds
+/// `extra_bytes` besides the lattice (its picture; a pile's checkpoint while it is written).
 pub fn check_box_memory(
     setting: Setting,
     value: impl std::fmt::Display,
     (width, height): (usize, usize),
-    picture_bytes: u64,
+    extra_bytes: u64,
 ) -> Result<(), GmlgError> {
     let nodes = width as f64 * height as f64;
     if nodes > 2e8 {
@@ -40,7 +40,7 @@ pub fn check_box_memory(
             ),
         ));
     }
-    crate::memory::fits((nodes * BYTES_PER_NODE) as u64 + picture_bytes).map_err(|why| {
+    crate::memory::fits((nodes * BYTES_PER_NODE) as u64 + extra_bytes).map_err(|why| {
         GmlgError::setting(setting, value, format!("the {width}×{height} box {why}"))
     })
 }

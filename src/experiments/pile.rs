@@ -28,6 +28,13 @@ pub struct PileConfig {
     pub full_updates: bool,
 }
 
+/// Bytes per node a pile run needs at most while it writes a checkpoint
+/// (`experiments::checkpoint`): the lattice as hex text — node and half-bond bytes 4
+/// characters, support values 2, `memory contacts`' random numbers 16 — held three times (the
+/// checkpoint's strings, the serialized body, the sealed text). Counted in the memory check
+/// before any work, so that a run that fits cannot fail at its first checkpoint.
+pub const CHECKPOINT_BYTES_PER_NODE: u64 = 3 * (4 + 2 + 16);
+
 impl PileConfig {
     pub fn new(size: usize, seed: u64) -> PileConfig {
         PileConfig {
@@ -59,7 +66,8 @@ impl PileConfig {
             Setting::Size,
             self.size,
             (w, h),
-            crate::record::render::image_bytes(w, h, crate::record::render::picture_scale(w, h)),
+            crate::record::render::image_bytes(w, h, crate::record::render::picture_scale(w, h))
+                + (w * h) as u64 * CHECKPOINT_BYTES_PER_NODE,
         )?;
         if self.max_updates_per_grain == 0 {
             return Err(GmlgError::setting(
