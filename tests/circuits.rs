@@ -11,12 +11,11 @@ use gmlg::ruleset::tables::{DET, INVALID};
 use gmlg::ruleset::{FamilyTable, compile_dir};
 use gmlg::{Params, Rules};
 
+/// The SplitMix64 sequence from state `s` (the engine's output function on a Weyl sequence).
 fn splitmix(s: &mut u64) -> u64 {
+    let v = gmlg::engine::rng::splitmix(*s);
     *s = s.wrapping_add(0x9e3779b97f4a7c15);
-    let mut z = *s;
-    z = (z ^ (z >> 30)).wrapping_mul(0xbf58476d1ce4e5b9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94d049bb133111eb);
-    z ^ (z >> 31)
+    v
 }
 
 #[test]

@@ -23,7 +23,7 @@
 //! every outcome. `build.rs` refuses to emit a circuit that fails it; `tests/circuits.rs`
 //! checks the built-in circuits and the ones synthesized at run time from the same rules.
 
-use super::tables::{DET, FamilyTable, INVALID};
+use super::tables::{FamilyTable, INVALID};
 use std::collections::HashMap;
 
 /// What a circuit variable is.
@@ -142,11 +142,7 @@ impl CareSet {
             if e == INVALID {
                 continue;
             }
-            let br = if e & DET != 0 {
-                vec![(1, vec![e & !DET])]
-            } else {
-                table.branches(e)
-            };
+            let br = table.branches(e);
             max_b = max_b.max(br.len());
             for (_, outs) in &br {
                 max_o = max_o.max(outs.len());
