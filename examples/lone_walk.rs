@@ -1,0 +1,176 @@
+//! Diagnostic: what a lone grain's avalanche is made of (docs/CALIBRATION.md, round 15).
+//!
+//! Fills a half-pile, then drops grains and, for every grain whose avalanche has one mover at
+//! most and releases nothing (peak_movers = 1, M = 0: a lone grain settling), splits its
+//! lifetime into free flight (one mover, nothing fluidized or loose: the grain in the air) before
+//! it first disturbs the pile or comes to rest (the drop's fall of `drop_height` nodes, and any
+//! roll or rebound off the surface that touches nothing), free flight after that, updates
+//! with the grain moving while flags or loose nodes remain, updates with it at rest on a loose
+//! node (waiting for gravity to release it) and updates with only fluidized flags decaying; counts
+//! its hops (a rest → moving transition) and how far down the slope it came to rest.
+//!
+//! ```text
+//! cargo run --release --example lone_walk -- RULES_DIR SIZE P_MU WARMUP GRAINS [SEED [P_G]]
+//! cargo run --release --example lone_walk -- rules 48 0.5 17000 3000
+//! ```
+
+use gmlg::StepStats;
+use gmlg::engine::rules::{Params, Rules};
+use gmlg::engine::world::World;
+use gmlg::experiments::pile::{DROP_COLUMN, Pile, PileConfig, free_flight};
+use gmlg::io::grains::GrainRecord;
+use gmlg::record::observer::Observer;
+use std::path::Path;
+
+fn usage() -> ! {
+    eprintln!("usage: lone_walk RULES_DIR SIZE P_MU WARMUP GRAINS [SEED [P_G]]");
+    std::process::exit(2);
+}
+
+fn arg<T: std::str::FromStr>(a: &[String], i: usize) -> T {
+    a.get(i)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| usage())
+}
+
+/// Per-update activity of the current grain.
+#[derive(Default)]
+struct Trace {
+    steps: Vec<(u64, u64, u64, bool)>,
+}
+
+impl Observer for Trace {
+    fn grain_start(&mut self, _grain: u64, _key: bool) {
+        self.steps.clear();
+    }
+    fn after_step(&mut self, _w: &World, st: &StepStats) {
+        self.steps
+            .push((st.movers, st.fluid, st.loose, free_flight(st)));
+    }
+}
+
+/// Column of the node whose mass grew most between two states (where a lone grain settled).
+fn settled_column(before: &[u8], before_hb: &[u8], w: &World) -> usize {
+    let mass = |n: u8, h: u8| (n & 0x7f).count_ones() + (h & 0x3f).count_ones();
+    let mut best = (0i64, 0usize);
+    for i in 0..w.width {
+        for j in 0..w.height {
+            let k = w.idx(i, j);
+            let d = mass(w.node[k], w.hb[k]) as i64 - mass(before[k], before_hb[k]) as i64;
+            if d > best.0 {
+                best = (d, i);
+            }
+        }
+    }
+    best.1
+}
+
+fn main() {
+    let a: Vec<String> = std::env::args().collect();
+    if a.len() < 6 {
+        usage();
+    }
+    let dir = &a[1];
+    let (size, p_mu, warmup, grains): (usize, f64, u64, u64) =
+        (arg(&a, 2), arg(&a, 3), arg(&a, 4), arg(&a, 5));
+    let seed: u64 = if a.len() > 6 { arg(&a, 6) } else { 1 };
+    let p_g: f64 = if a.len() > 7 {
+        arg(&a, 7)
+    } else {
+        gmlg::engine::rules::DEFAULT_P_G
+    };
+    let params = Params {
+        p_k: 0.5,
+        p_mu,
+        p_g,
+    };
+    let rules = Rules::from_dir(Path::new(dir), params).unwrap_or_else(|e| {
+        eprintln!("{e}");
+        std::process::exit(2)
+    });
+    let mut p = Pile::new(PileConfig::new(size, seed)).unwrap_or_else(|e| {
+        eprintln!("{e}");
+        std::process::exit(2)
+    });
+    for _ in 0..warmup {
+        p.drop_grain(&rules).expect("warm-up grain");
+    }
+    let mut tr = Trace::default();
+    // Sums over lone grains: flight, moving, waiting loose, flags only; hops; distance.
+    let (mut n, mut fall, mut flight, mut moving, mut waiting, mut flags) =
+        (0u64, 0u64, 0u64, 0u64, 0u64, 0u64);
+    let mut hops_hist = [0u64; 12];
+    // Lone grains by settling distance (columns from the drop column, bins of 8): count, mean T.
+    let mut by_dist = vec![(0u64, 0u64); size / 8 + 2];
+    let mut several = 0u64;
+    for g in 0..grains {
+        let (nb, hb) = (p.world.node.clone(), p.world.hb.clone());
+        let rec: GrainRecord = p.drop_grain_observed(&rules, g, &mut tr).expect("grain");
+        if rec.peak_movers > 1 || rec.outflow > 0 {
+            several += 1;
+            continue;
+        }
+        n += 1;
+        let mut hops = 0usize;
+        let mut prev_moving = true;
+        let mut falling = true;
+        for &(m, f, l, fl) in &tr.steps {
+            falling = falling && fl;
+            if falling {
+                fall += 1;
+            } else if fl {
+                flight += 1;
+            } else if m > 0 {
+                moving += 1;
+            } else if l > 0 {
+                waiting += 1;
+            } else if f > 0 {
+                flags += 1;
+            }
+            if m > 0 && !prev_moving {
+                hops += 1;
+            }
+            prev_moving = m > 0;
+        }
+        hops_hist[hops.min(11)] += 1;
+        let c = settled_column(&nb, &hb, &p.world).saturating_sub(DROP_COLUMN);
+        let b = (c / 8).min(by_dist.len() - 1);
+        by_dist[b].0 += 1;
+        by_dist[b].1 += rec.lifetime;
+    }
+    let t = (fall + flight + moving + waiting + flags) as f64;
+    println!(
+        "{dir} L {size} p_mu {p_mu} p_g {p_g} seed {seed}: {n} lone grains of {grains} ({several} others); mean T {:.1}",
+        t / n as f64
+    );
+    println!(
+        "lone time: free flight before the first disturbance {:.1} %, later free flight {:.1} %, moving {:.1} %, waiting on a loose node {:.1} %, flags only {:.1} % (means per grain {:.1} / {:.1} / {:.1} / {:.1} / {:.1})",
+        100.0 * fall as f64 / t,
+        100.0 * flight as f64 / t,
+        100.0 * moving as f64 / t,
+        100.0 * waiting as f64 / t,
+        100.0 * flags as f64 / t,
+        fall as f64 / n as f64,
+        flight as f64 / n as f64,
+        moving as f64 / n as f64,
+        waiting as f64 / n as f64,
+        flags as f64 / n as f64
+    );
+    print!("hops after first rest (0..10, 11+):");
+    for h in hops_hist {
+        print!(" {:.3}", h as f64 / n as f64);
+    }
+    println!();
+    println!("settled columns from the drop column: share of lone grains, their mean T");
+    for (b, &(c, ts)) in by_dist.iter().enumerate() {
+        if c > 0 {
+            println!(
+                "  {:3}-{:<3} {:.3}  {:.1}",
+                8 * b,
+                8 * b + 7,
+                c as f64 / n as f64,
+                ts as f64 / c as f64
+            );
+        }
+    }
+}
