@@ -7,7 +7,11 @@
 //! roll or rebound off the surface that touches nothing), free flight after that, updates
 //! with the grain moving while flags or loose nodes remain, updates with it at rest on a loose
 //! node (waiting for gravity to release it) and updates with only fluidized flags decaying; counts
-//! its hops (a rest → moving transition) and how far down the slope it came to rest.
+//! its hops (a rest → moving transition) and how far down the slope it came to rest. For every
+//! avalanche it also counts the rest particles set moving (S, summed over updates of the per-node
+//! drops in the number of rest particles: releases and set-offs), and prints the distribution of
+//! S per octave with the median lifetime and the share that spilled: the size side of the
+//! cascade, whose exponent tells a critical branching cascade (p(S) ~ S^-3/2) from a lone run.
 //!
 //! ```text
 //! cargo run --release --example lone_walk -- RULES_DIR SIZE P_MU WARMUP GRAINS [SEED [P_G]]
@@ -33,19 +37,35 @@ fn arg<T: std::str::FromStr>(a: &[String], i: usize) -> T {
         .unwrap_or_else(|| usage())
 }
 
-/// Per-update activity of the current grain.
+/// Per-update activity of the current grain, and the rest particles it set moving.
 #[derive(Default)]
 struct Trace {
     steps: Vec<(u64, u64, u64, bool)>,
+    rest_before: Vec<u8>,
+    set_moving: u64,
+}
+
+/// Rest particles of a node (the centre, bit 6 of the node byte, and the six half-bonds).
+fn rest(n: u8, h: u8) -> u8 {
+    ((n >> 6) & 1) + (h & 0x3f).count_ones() as u8
 }
 
 impl Observer for Trace {
     fn grain_start(&mut self, _grain: u64, _key: bool) {
         self.steps.clear();
+        self.set_moving = 0;
     }
-    fn after_step(&mut self, _w: &World, st: &StepStats) {
+    fn before_step(&mut self, w: &World) {
+        self.rest_before.clear();
+        self.rest_before
+            .extend(w.node.iter().zip(&w.hb).map(|(&n, &h)| rest(n, h)));
+    }
+    fn after_step(&mut self, w: &World, st: &StepStats) {
         self.steps
             .push((st.movers, st.fluid, st.loose, free_flight(st)));
+        for ((&n, &h), &r0) in w.node.iter().zip(&w.hb).zip(&self.rest_before) {
+            self.set_moving += r0.saturating_sub(rest(n, h)) as u64;
+        }
     }
 }
 
@@ -103,9 +123,16 @@ fn main() {
     // Lone grains by settling distance (columns from the drop column, bins of 8): count, mean T.
     let mut by_dist = vec![(0u64, 0u64); size / 8 + 2];
     let mut several = 0u64;
+    // Avalanches by the rest particles they set moving (octaves of S + 1): count, lifetimes,
+    // spills.
+    let mut by_size: Vec<(u64, Vec<u64>, u64)> = vec![(0, Vec::new(), 0); 24];
     for g in 0..grains {
         let (nb, hb) = (p.world.node.clone(), p.world.hb.clone());
         let rec: GrainRecord = p.drop_grain_observed(&rules, g, &mut tr).expect("grain");
+        let o = (63 - (tr.set_moving + 1).leading_zeros()) as usize;
+        by_size[o].0 += 1;
+        by_size[o].1.push(rec.lifetime);
+        by_size[o].2 += (rec.outflow > 0) as u64;
         if rec.peak_movers > 1 || rec.outflow > 0 {
             several += 1;
             continue;
@@ -170,6 +197,23 @@ fn main() {
                 8 * b + 7,
                 c as f64 / n as f64,
                 ts as f64 / c as f64
+            );
+        }
+    }
+    println!(
+        "avalanches by rest particles set moving S (octaves of S + 1): count, density per unit S, median T, share spilling"
+    );
+    for (o, (c, ts, sp)) in by_size.iter_mut().enumerate() {
+        if *c > 0 {
+            ts.sort_unstable();
+            println!(
+                "  S {:5}-{:<5} {:6}  {:.3e}  {:6}  {:.2}",
+                (1u64 << o) - 1,
+                (2u64 << o) - 2,
+                c,
+                *c as f64 / grains as f64 / (1u64 << o) as f64,
+                ts[ts.len() / 2],
+                *sp as f64 / *c as f64
             );
         }
     }
