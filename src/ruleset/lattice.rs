@@ -206,9 +206,59 @@ pub fn ctx_possible(c: u8) -> bool {
 /// diagonal), perched and fluidized.
 pub const CLASS_NAMES: [&str; 6] = ["none", "solid", "bulk", "fbulk", "perched", "fperched"];
 pub const N_CLASSES: usize = 6;
+/// Every class (a support pattern's `*`): bit c for class c of `CLASS_NAMES`.
+pub const ALL_CLASSES: u8 = (1 << N_CLASSES) - 1;
+
+/// The named sets of classes a support pattern may use besides the single classes: `strong`
+/// (solid geometry or bulk that is not perched), `firm` (strong or perched, undisturbed) and
+/// `contact` (firm or fluidized: anything a grain rests on).
+pub const CLASS_SETS: [(&str, &[&str]); 3] = [
+    ("strong", &["solid", "bulk"]),
+    ("firm", &["solid", "bulk", "perched"]),
+    (
+        "contact",
+        &["solid", "bulk", "fbulk", "perched", "fperched"],
+    ),
+];
+
+/// The class mask (bit c for class c of `CLASS_NAMES`) a support pattern's word names: a class,
+/// a set of `CLASS_SETS`, or `*`.
+pub fn class_mask(word: &str) -> Option<u8> {
+    let one = |c: &str| CLASS_NAMES.iter().position(|&n| n == c).map(|i| 1u8 << i);
+    if word == "*" {
+        return Some(ALL_CLASSES);
+    }
+    one(word).or_else(|| {
+        let (_, members) = CLASS_SETS.iter().find(|(n, _)| *n == word)?;
+        members
+            .iter()
+            .map(|&c| one(c))
+            .try_fold(0, |m, b| Some(m | b?))
+    })
+}
+
+/// Every word `class_mask` knows, for error messages.
+pub fn class_words() -> String {
+    let sets = CLASS_SETS.iter().map(|(n, _)| *n);
+    CLASS_NAMES
+        .iter()
+        .copied()
+        .chain(sets)
+        .chain(["*"])
+        .collect::<Vec<_>>()
+        .join(", ")
+}
 
 /// Support outcomes: 0 loose, 1 bulk, 2 perched (bulk too, but seen as `perched` from above).
 pub const SUPPORT_OUT_NAMES: [&str; 3] = ["loose", "bulk", "perched"];
+
+/// The support outcome code of a name of `SUPPORT_OUT_NAMES`.
+pub fn support_out_code(name: &str) -> Option<u8> {
+    SUPPORT_OUT_NAMES
+        .iter()
+        .position(|&n| n == name)
+        .map(|i| i as u8)
+}
 
 /// Support table input: bit 0 = own fluidized flag, bits 1..3 class of SE (c2),
 /// bits 4..6 class of S (c3), bits 7..9 class of SW (c4).
@@ -239,6 +289,14 @@ pub const SIDE_A: u8 = 1;
 /// (bulk resting on the node below and a single lower diagonal). `bulk(X)` is kind ≥ 1.
 pub const BOND_KIND_NAMES: [&str; 3] = ["loose", "bulk", "perched"];
 pub const N_BOND_KINDS: usize = 3;
+pub const KIND_LOOSE: u8 = 0;
+pub const KIND_BULK: u8 = 1;
+pub const KIND_PERCHED: u8 = 2;
+/// Every kind (a bond pattern that tests neither end): bit k for kind k of `BOND_KIND_NAMES`.
+pub const ALL_BOND_KINDS: u8 = (1 << N_BOND_KINDS) - 1;
+/// The kinds `bulk(X)` allows (a perched node is bulk) and those `perched(X)` allows.
+pub const BULK_KINDS: u8 = (1 << KIND_BULK) | (1 << KIND_PERCHED);
+pub const PERCHED_KINDS: u8 = 1 << KIND_PERCHED;
 
 /// Bond table input index: X side (0..3, never W), Y side (0..4), the kinds of X and Y
 /// (0..3 each, `BOND_KIND_NAMES`).
@@ -286,5 +344,38 @@ mod tests {
                 assert_eq!(a * a * 3 + b * b, c * c * 3 + e * e);
             }
         }
+    }
+    #[test]
+    fn every_class_word_names_the_classes_of_its_name_and_nothing_else() {
+        for (i, c) in CLASS_NAMES.iter().enumerate() {
+            assert_eq!(class_mask(c), Some(1 << i));
+        }
+        assert_eq!(class_mask("*"), Some(ALL_CLASSES));
+        // The sets, by class name (the masks the support rules were written against).
+        assert_eq!(class_mask("strong"), Some(0b000110));
+        assert_eq!(class_mask("firm"), Some(0b010110));
+        assert_eq!(class_mask("contact"), Some(0b111110));
+        assert_eq!(class_mask("loose"), None);
+        assert_eq!(class_mask(""), None);
+        // The error message lists exactly the accepted words.
+        for w in class_words().split(", ") {
+            assert!(class_mask(w).is_some(), "{w}");
+        }
+        assert_eq!(
+            class_words().split(", ").count(),
+            N_CLASSES + CLASS_SETS.len() + 1
+        );
+    }
+    #[test]
+    fn support_outcome_codes_are_the_positions_of_their_names() {
+        for (i, n) in SUPPORT_OUT_NAMES.iter().enumerate() {
+            assert_eq!(support_out_code(n), Some(i as u8));
+        }
+        assert_eq!(support_out_code("fbulk"), None);
+        assert_eq!(BULK_KINDS, 0b110);
+        assert_eq!(PERCHED_KINDS, 0b100);
+        assert_eq!(BOND_KIND_NAMES[KIND_LOOSE as usize], "loose");
+        assert_eq!(BOND_KIND_NAMES[KIND_BULK as usize], "bulk");
+        assert_eq!(BOND_KIND_NAMES[KIND_PERCHED as usize], "perched");
     }
 }

@@ -2,7 +2,7 @@
 //! apart from the parser so that the expander depends on the data, not on how it is read.
 
 use super::RuleError;
-use crate::ruleset::lattice::NodeState;
+use crate::ruleset::lattice::{ALL_BOND_KINDS, ALL_CLASSES, NodeState};
 use crate::ruleset::poly::Poly;
 
 /// Source location of a construct.
@@ -174,9 +174,9 @@ impl SupportPattern {
     /// Every support input: either flag, every class on every side.
     pub const ANY: SupportPattern = SupportPattern {
         fluid: None,
-        se: 0x3f,
-        s: 0x3f,
-        sw: 0x3f,
+        se: ALL_CLASSES,
+        s: ALL_CLASSES,
+        sw: ALL_CLASSES,
     };
 }
 
@@ -194,8 +194,8 @@ impl Pattern {
             FamilyKind::Bond => Pattern::Bond(BondPattern {
                 x: 7,
                 y: 15,
-                kx: 7,
-                ky: 7,
+                kx: ALL_BOND_KINDS,
+                ky: ALL_BOND_KINDS,
             }),
             FamilyKind::Support => Pattern::Support(SupportPattern::ANY),
             _ => Pattern::Node(NodePattern::default()),

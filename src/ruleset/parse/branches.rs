@@ -5,7 +5,9 @@ use super::RuleError;
 use super::ast::*;
 use super::lex::Tok;
 use super::parser::{Block, Parser};
-use crate::ruleset::lattice::{SIDE_A, SIDE_EMPTY, SIDE_R, SIDE_W};
+use crate::ruleset::lattice::{
+    SIDE_A, SIDE_EMPTY, SIDE_R, SIDE_W, SUPPORT_OUT_NAMES, support_out_code,
+};
 
 impl Parser {
     /// A branch line; `arrow` is the index of its `->`.
@@ -113,15 +115,16 @@ impl Parser {
                 "a support outcome is one word: bulk, perched or loose",
             ));
         }
-        match alt[0].text.as_str() {
-            "bulk" => Ok(Outcome::Support(1)),
-            "perched" => Ok(Outcome::Support(2)),
-            "loose" => Ok(Outcome::Support(0)),
-            o => Err(self.e(
+        let o = alt[0].text.as_str();
+        support_out_code(o).map(Outcome::Support).ok_or_else(|| {
+            self.e(
                 alt[0].col,
-                format!("unknown support outcome '{o}' (known: bulk, perched, loose)"),
-            )),
-        }
+                format!(
+                    "unknown support outcome '{o}' (known: {})",
+                    SUPPORT_OUT_NAMES.join(", ")
+                ),
+            )
+        })
     }
 
     /// Two sides X Y (or `same`), with `fluidize(X)` / `fluidize(Y)`.

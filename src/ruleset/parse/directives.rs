@@ -6,7 +6,7 @@ use super::RuleError;
 use super::ast::*;
 use super::lex::Tok;
 use super::parser::{Block, Parser, parse_ctx_token, parse_dirs, parse_inv, parse_sym};
-use crate::ruleset::lattice::CTX_NAMES;
+use crate::ruleset::lattice::{CTX_NAMES, SUPPORT_OUT_NAMES, support_out_code};
 use crate::ruleset::poly::PARAM_NAMES;
 use crate::ruleset::tables::{MEMORY_CONTACTS, MEMORY_FLUID, MEMORY_INPUTS};
 
@@ -309,22 +309,22 @@ impl Parser {
             None => DefaultRule::Branches(vec![]),
             Some("same") if !support => DefaultRule::Same,
             Some("each") if self.file.family.is_node() => DefaultRule::Each,
-            Some("loose") if support => DefaultRule::Support(0),
-            Some("bulk") if support => DefaultRule::Support(1),
-            Some("perched") if support => DefaultRule::Support(2),
-            Some(o) => {
-                let allowed = if support {
-                    "loose, bulk, perched"
-                } else if self.file.family.is_node() {
-                    "same, each"
-                } else {
-                    "same"
-                };
-                return Err(self.e(
-                    toks[1].col,
-                    format!("unknown default '{o}' (known: {allowed}, or branch lines below)"),
-                ));
-            }
+            Some(o) => match support_out_code(o).filter(|_| support) {
+                Some(code) => DefaultRule::Support(code),
+                None => {
+                    let allowed = if support {
+                        SUPPORT_OUT_NAMES.join(", ")
+                    } else if self.file.family.is_node() {
+                        "same, each".to_string()
+                    } else {
+                        "same".to_string()
+                    };
+                    return Err(self.e(
+                        toks[1].col,
+                        format!("unknown default '{o}' (known: {allowed}, or branch lines below)"),
+                    ));
+                }
+            },
         };
         self.expect_end(toks, if toks.len() > 1 { 2 } else { 1 })?;
         let is_branches = matches!(rule, DefaultRule::Branches(_));

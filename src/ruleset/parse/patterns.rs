@@ -5,7 +5,10 @@ use super::RuleError;
 use super::ast::*;
 use super::lex::Tok;
 use super::parser::{Parser, parse_ctx_token};
-use crate::ruleset::lattice::{SIDE_EMPTY, SIDE_M, SIDE_R, SIDE_W};
+use crate::ruleset::lattice::{
+    ALL_BOND_KINDS, BULK_KINDS, PERCHED_KINDS, SIDE_EMPTY, SIDE_M, SIDE_R, SIDE_W, class_mask,
+    class_words,
+};
 
 impl Parser {
     /// The pattern of a `when` line (`toks` after `when`, at column `when_col`).
@@ -107,17 +110,20 @@ impl Parser {
         let mut p = BondPattern {
             x: 0,
             y: 0,
-            kx: 7,
-            ky: 7,
+            kx: ALL_BOND_KINDS,
+            ky: ALL_BOND_KINDS,
         };
         for t in toks {
             let s = t.text.as_str();
             let (neg, body) = s.strip_prefix('!').map_or((false, s), |b| (true, b));
             match body {
-                // Kind bits: 1 loose, 2 bulk, 4 perched (a perched node is bulk).
                 "bulk(X)" | "bulk(Y)" | "perched(X)" | "perched(Y)" => {
-                    let set = if body.starts_with("bulk") { 6 } else { 4 };
-                    let allow = if neg { 7 & !set } else { set };
+                    let set = if body.starts_with("bulk") {
+                        BULK_KINDS
+                    } else {
+                        PERCHED_KINDS
+                    };
+                    let allow = if neg { ALL_BOND_KINDS & !set } else { set };
                     if body.ends_with("(X)") {
                         p.kx &= allow;
                     } else {
@@ -183,24 +189,12 @@ impl Parser {
                     };
                     let mut m = 0u8;
                     for c in classes.split(',') {
-                        m |= match c {
-                            "none" => 1,
-                            "solid" => 2,
-                            "bulk" => 4,
-                            "fbulk" => 8,
-                            "perched" => 16,
-                            "fperched" => 32,
-                            "strong" => 2 | 4,
-                            "firm" => 2 | 4 | 16,
-                            "contact" => 2 | 4 | 8 | 16 | 32,
-                            "*" => 0x3f,
-                            _ => {
-                                return Err(self.e(
-                                    t.col + dir.len() + 1,
-                                    format!("unknown class '{c}' (known: none, solid, bulk, fbulk, perched, fperched, strong, firm, contact, *)"),
-                                ));
-                            }
-                        };
+                        m |= class_mask(c).ok_or_else(|| {
+                            self.e(
+                                t.col + dir.len() + 1,
+                                format!("unknown class '{c}' (known: {})", class_words()),
+                            )
+                        })?;
                     }
                     match dir {
                         "SE" => p.se = m,
