@@ -300,6 +300,7 @@ pub const PERCHED_KINDS: u8 = 1 << KIND_PERCHED;
 
 /// Bond table input index: X side (0..3, never W), Y side (0..4), the kinds of X and Y
 /// (0..3 each, `BOND_KIND_NAMES`).
+#[inline]
 pub fn bond_index(x: u8, y: u8, kx: u8, ky: u8) -> usize {
     x as usize + 3 * (y as usize) + 12 * (kx as usize) + 36 * (ky as usize)
 }

@@ -236,21 +236,21 @@ fn bond_fast(b: &BondIn, o: &mut TileOut, x: usize, base: usize, off: [usize; 3]
     let (nx, hx) = (mid_n[x], mid_h[x]);
     // Movers, and rest particles on half-bonds without a mover.
     let (mx, rx) = (nx & MOVERS, hx & !nx & MOVERS);
-    let bx = 12 * (bulk[x] & B_BULK) as usize;
+    let kx = bulk[x] & B_BULK;
     let lx = x - base;
     if which & 1 != 0 {
-        bond_fast_d::<0>(b, o, x + off[0], base, lx, mx, rx, bx);
+        bond_fast_d::<0>(b, o, x + off[0], base, lx, mx, rx, kx);
     }
     if which & 2 != 0 {
-        bond_fast_d::<1>(b, o, x + off[1], base, lx, mx, rx, bx);
+        bond_fast_d::<1>(b, o, x + off[1], base, lx, mx, rx, kx);
     }
     if which & 4 != 0 {
-        bond_fast_d::<2>(b, o, x + off[2], base, lx, mx, rx, bx);
+        bond_fast_d::<2>(b, o, x + off[2], base, lx, mx, rx, kx);
     }
 }
 
-/// One bond of `bond_fast`: X (output index `lx`, movers `mx`, lone rests `rx`, bulk term
-/// `bx` of the bond index) and its neighbour at `y` in direction `D`.
+/// One bond of `bond_fast`: X (output index `lx`, movers `mx`, lone rests `rx`, kind `kx`)
+/// and its neighbour at `y` in direction `D`.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn bond_fast_d<const D: usize>(
@@ -261,7 +261,7 @@ fn bond_fast_d<const D: usize>(
     lx: usize,
     mx: u8,
     rx: u8,
-    bx: usize,
+    kx: u8,
 ) {
     let BondIn {
         rules,
@@ -283,12 +283,12 @@ fn bond_fast_d<const D: usize>(
         if xs | ys == 0 && skip_empty && !b.dense {
             return;
         }
-        xs + 3 * ys + bx + 36 * (bulk[y] & B_BULK) as usize
+        bond_index(xs as u8, ys as u8, kx, bulk[y] & B_BULK)
     } else {
         if xs == 0 && skip_empty {
             return;
         }
-        xs + 3 * SIDE_W as usize + bx
+        bond_index(xs as u8, SIDE_W, kx, 0)
     };
     // X (index lx + base) owns the bond in direction D, against Y or the wall.
     let code = rules.pick_counted(
