@@ -112,7 +112,10 @@ impl Parser {
         if alt.len() != 1 {
             return Err(self.e(
                 alt.get(1).map_or(alt[0].col, |t| t.col),
-                "a support outcome is one word: bulk, perched or loose",
+                format!(
+                    "a support outcome is one word: {}",
+                    SUPPORT_OUT_NAMES.join(", ")
+                ),
             ));
         }
         let o = alt[0].text.as_str();
