@@ -11,7 +11,9 @@
 //! avalanche it also counts the rest particles set moving (S, summed over updates of the per-node
 //! drops in the number of rest particles: releases and set-offs), and prints the distribution of
 //! S per octave with the median lifetime and the share that spilled: the size side of the
-//! cascade, whose exponent tells a critical branching cascade (p(S) ~ S^-3/2) from a lone run.
+//! cascade, whose exponent tells a critical branching cascade (p(S) ~ S^-3/2) from a lone run;
+//! and its shape: how many columns it touched and how deep below the surface (the highest rest
+//! particle of each column when the grain was dropped) it set grains moving.
 //!
 //! ```text
 //! cargo run --release --example lone_walk -- RULES_DIR SIZE P_MU WARMUP GRAINS [SEED [P_G]]
@@ -37,12 +39,19 @@ fn arg<T: std::str::FromStr>(a: &[String], i: usize) -> T {
         .unwrap_or_else(|| usage())
 }
 
-/// Per-update activity of the current grain, and the rest particles it set moving.
+/// Per-update activity of the current grain, and the rest particles it set moving: how many,
+/// how deep below the surface the pile had when the grain was dropped, in how many columns.
 #[derive(Default)]
 struct Trace {
     steps: Vec<(u64, u64, u64, bool)>,
     rest_before: Vec<u8>,
     set_moving: u64,
+    /// Highest row holding a rest particle, per column, before the grain's first update.
+    surface: Vec<usize>,
+    /// Rest particles set moving by depth below that surface: 0, 1, 2, 3, 4–7, ≥ 8 rows.
+    depth: [u64; 6],
+    deepest: usize,
+    columns: Vec<bool>,
 }
 
 /// Rest particles of a node (the centre, bit 6 of the node byte, and the six half-bonds).
@@ -54,8 +63,25 @@ impl Observer for Trace {
     fn grain_start(&mut self, _grain: u64, _key: bool) {
         self.steps.clear();
         self.set_moving = 0;
+        self.surface.clear();
+        self.depth = [0; 6];
+        self.deepest = 0;
     }
     fn before_step(&mut self, w: &World) {
+        if self.surface.is_empty() {
+            self.surface = (0..w.width)
+                .map(|i| {
+                    (0..w.height)
+                        .rev()
+                        .find(|&j| {
+                            let k = w.idx(i, j);
+                            rest(w.node[k], w.hb[k]) > 0
+                        })
+                        .unwrap_or(0)
+                })
+                .collect();
+            self.columns = vec![false; w.width];
+        }
         self.rest_before.clear();
         self.rest_before
             .extend(w.node.iter().zip(&w.hb).map(|(&n, &h)| rest(n, h)));
@@ -63,8 +89,20 @@ impl Observer for Trace {
     fn after_step(&mut self, w: &World, st: &StepStats) {
         self.steps
             .push((st.movers, st.fluid, st.loose, free_flight(st)));
-        for ((&n, &h), &r0) in w.node.iter().zip(&w.hb).zip(&self.rest_before) {
-            self.set_moving += r0.saturating_sub(rest(n, h)) as u64;
+        for (k, ((&n, &h), &r0)) in w.node.iter().zip(&w.hb).zip(&self.rest_before).enumerate() {
+            let set = r0.saturating_sub(rest(n, h)) as u64;
+            if set > 0 {
+                self.set_moving += set;
+                let (i, j) = (k / w.height, k % w.height);
+                let d = self.surface[i].saturating_sub(j);
+                self.depth[match d {
+                    0..=3 => d,
+                    4..=7 => 4,
+                    _ => 5,
+                }] += set;
+                self.deepest = self.deepest.max(d);
+                self.columns[i] = true;
+            }
         }
     }
 }
@@ -125,7 +163,10 @@ fn main() {
     let mut several = 0u64;
     // Avalanches by the rest particles they set moving (octaves of S + 1): count, lifetimes,
     // spills.
-    let mut by_size: Vec<(u64, Vec<u64>, u64)> = vec![(0, Vec::new(), 0); 24];
+    let mut by_size: Vec<(u64, Vec<u64>, u64, Vec<u64>)> = vec![(0, Vec::new(), 0, Vec::new()); 24];
+    // And their shape: rest particles set moving by depth, sum of the deepest depth and of the
+    // columns touched.
+    let mut shape: Vec<([u64; 6], u64, u64)> = vec![([0; 6], 0, 0); 24];
     for g in 0..grains {
         let (nb, hb) = (p.world.node.clone(), p.world.hb.clone());
         let rec: GrainRecord = p.drop_grain_observed(&rules, g, &mut tr).expect("grain");
@@ -133,6 +174,13 @@ fn main() {
         by_size[o].0 += 1;
         by_size[o].1.push(rec.lifetime);
         by_size[o].2 += (rec.outflow > 0) as u64;
+        by_size[o].3.push(rec.lifetime_motion);
+        for (a, b) in shape[o].0.iter_mut().zip(tr.depth) {
+            *a += b;
+        }
+        shape[o].1 += tr.deepest as u64;
+        shape[o].2 += tr.columns.iter().filter(|&&c| c).count() as u64;
+        tr.columns.iter_mut().for_each(|c| *c = false);
         if rec.peak_movers > 1 || rec.outflow > 0 {
             several += 1;
             continue;
@@ -201,19 +249,30 @@ fn main() {
         }
     }
     println!(
-        "avalanches by rest particles set moving S (octaves of S + 1): count, density per unit S, median T, share spilling"
+        "avalanches by rest particles set moving S (octaves of S + 1): count, density per unit S, median T, median T until the last mover stopped, share spilling; mean columns touched, mean deepest row below the surface, share of S at depth 0 / 1 / 2 / 3 / 4-7 / 8+"
     );
-    for (o, (c, ts, sp)) in by_size.iter_mut().enumerate() {
+    for (o, (c, ts, sp, tm)) in by_size.iter_mut().enumerate() {
         if *c > 0 {
             ts.sort_unstable();
+            tm.sort_unstable();
+            let (d, deepest, cols) = shape[o];
+            let tot = d.iter().sum::<u64>().max(1) as f64;
+            let shares: Vec<String> = d
+                .iter()
+                .map(|&x| format!("{:.2}", x as f64 / tot))
+                .collect();
             println!(
-                "  S {:5}-{:<5} {:6}  {:.3e}  {:6}  {:.2}",
+                "  S {:5}-{:<5} {:6}  {:.3e}  {:6}  {:6}  {:.2}  cols {:6.1}  deepest {:5.1}  {}",
                 (1u64 << o) - 1,
                 (2u64 << o) - 2,
                 c,
                 *c as f64 / grains as f64 / (1u64 << o) as f64,
                 ts[ts.len() / 2],
-                *sp as f64 / *c as f64
+                tm[tm.len() / 2],
+                *sp as f64 / *c as f64,
+                cols as f64 / *c as f64,
+                deepest as f64 / *c as f64,
+                shares.join(" / ")
             );
         }
     }
