@@ -26,6 +26,7 @@ use gmlg::engine::world::World;
 use gmlg::experiments::pile::{DROP_COLUMN, Pile, PileConfig, free_flight};
 use gmlg::io::grains::GrainRecord;
 use gmlg::record::observer::Observer;
+use gmlg::ruleset::lattice::NodeState;
 use std::path::Path;
 
 fn usage() -> ! {
@@ -46,7 +47,7 @@ struct Trace {
     steps: Vec<(u64, u64, u64, bool)>,
     rest_before: Vec<u8>,
     set_moving: u64,
-    /// Highest row holding a rest particle, per column, before the grain's first update.
+    /// `Pile::surface_row` of every column before the grain was injected.
     surface: Vec<usize>,
     /// Rest particles set moving by depth below that surface: 0, 1, 2, 3, 4–7, ≥ 8 rows.
     depth: [u64; 6],
@@ -54,43 +55,28 @@ struct Trace {
     columns: Vec<bool>,
 }
 
-/// Rest particles of a node (the centre, bit 6 of the node byte, and the six half-bonds).
-fn rest(n: u8, h: u8) -> u8 {
-    ((n >> 6) & 1) + (h & 0x3f).count_ones() as u8
-}
-
 impl Observer for Trace {
     fn grain_start(&mut self, _grain: u64, _key: bool) {
         self.steps.clear();
         self.set_moving = 0;
-        self.surface.clear();
         self.depth = [0; 6];
         self.deepest = 0;
+        self.columns.iter_mut().for_each(|c| *c = false);
     }
     fn before_step(&mut self, w: &World) {
-        if self.surface.is_empty() {
-            self.surface = (0..w.width)
-                .map(|i| {
-                    (0..w.height)
-                        .rev()
-                        .find(|&j| {
-                            let k = w.idx(i, j);
-                            rest(w.node[k], w.hb[k]) > 0
-                        })
-                        .unwrap_or(0)
-                })
-                .collect();
-            self.columns = vec![false; w.width];
-        }
         self.rest_before.clear();
-        self.rest_before
-            .extend(w.node.iter().zip(&w.hb).map(|(&n, &h)| rest(n, h)));
+        self.rest_before.extend(
+            w.node
+                .iter()
+                .zip(&w.hb)
+                .map(|(&n, &h)| NodeState::new(n, h).rest() as u8),
+        );
     }
     fn after_step(&mut self, w: &World, st: &StepStats) {
         self.steps
             .push((st.movers, st.fluid, st.loose, free_flight(st)));
         for (k, ((&n, &h), &r0)) in w.node.iter().zip(&w.hb).zip(&self.rest_before).enumerate() {
-            let set = r0.saturating_sub(rest(n, h)) as u64;
+            let set = r0.saturating_sub(NodeState::new(n, h).rest() as u8) as u64;
             if set > 0 {
                 self.set_moving += set;
                 let (i, j) = (k / w.height, k % w.height);
@@ -109,7 +95,7 @@ impl Observer for Trace {
 
 /// Column of the node whose mass grew most between two states (where a lone grain settled).
 fn settled_column(before: &[u8], before_hb: &[u8], w: &World) -> usize {
-    let mass = |n: u8, h: u8| (n & 0x7f).count_ones() + (h & 0x3f).count_ones();
+    let mass = |n: u8, h: u8| NodeState::new(n, h).mass();
     let mut best = (0i64, 0usize);
     for i in 0..w.width {
         for j in 0..w.height {
@@ -169,6 +155,8 @@ fn main() {
     let mut shape: Vec<([u64; 6], u64, u64)> = vec![([0; 6], 0, 0); 24];
     for g in 0..grains {
         let (nb, hb) = (p.world.node.clone(), p.world.hb.clone());
+        tr.surface = (0..p.world.width).map(|i| p.surface_row(i)).collect();
+        tr.columns.resize(p.world.width, false);
         let rec: GrainRecord = p.drop_grain_observed(&rules, g, &mut tr).expect("grain");
         let o = (63 - (tr.set_moving + 1).leading_zeros()) as usize;
         by_size[o].0 += 1;
@@ -180,7 +168,6 @@ fn main() {
         }
         shape[o].1 += tr.deepest as u64;
         shape[o].2 += tr.columns.iter().filter(|&&c| c).count() as u64;
-        tr.columns.iter_mut().for_each(|c| *c = false);
         if rec.peak_movers > 1 || rec.outflow > 0 {
             several += 1;
             continue;
