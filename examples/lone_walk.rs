@@ -16,7 +16,7 @@
 //! particle of each column when the grain was dropped) it set grains moving.
 //!
 //! ```text
-//! cargo run --release --example lone_walk -- RULES_DIR SIZE P_MU WARMUP GRAINS [SEED [P_G]]
+//! cargo run --release --example lone_walk -- RULES_DIR SIZE P_MU WARMUP GRAINS [SEED [P_G [P_K]]]
 //! cargo run --release --example lone_walk -- rules 48 0.5 17000 3000
 //! ```
 
@@ -30,7 +30,7 @@ use gmlg::ruleset::lattice::NodeState;
 use std::path::Path;
 
 fn usage() -> ! {
-    eprintln!("usage: lone_walk RULES_DIR SIZE P_MU WARMUP GRAINS [SEED [P_G]]");
+    eprintln!("usage: lone_walk RULES_DIR SIZE P_MU WARMUP GRAINS [SEED [P_G [P_K]]]");
     std::process::exit(2);
 }
 
@@ -123,11 +123,8 @@ fn main() {
     } else {
         gmlg::engine::rules::DEFAULT_P_G
     };
-    let params = Params {
-        p_k: 0.5,
-        p_mu,
-        p_g,
-    };
+    let p_k: f64 = if a.len() > 8 { arg(&a, 8) } else { 0.5 };
+    let params = Params { p_k, p_mu, p_g };
     let rules = Rules::from_dir(Path::new(dir), params).unwrap_or_else(|e| {
         eprintln!("{e}");
         std::process::exit(2)
@@ -202,7 +199,7 @@ fn main() {
     }
     let t = (fall + flight + moving + waiting + flags) as f64;
     println!(
-        "{dir} L {size} p_mu {p_mu} p_g {p_g} seed {seed}: {n} lone grains of {grains} ({several} others); mean T {:.1}",
+        "{dir} L {size} p_mu {p_mu} p_g {p_g} p_k {p_k} seed {seed}: {n} lone grains of {grains} ({several} others); mean T {:.1}",
         t / n as f64
     );
     println!(
