@@ -13,7 +13,9 @@
 //! S per octave with the median lifetime and the share that spilled: the size side of the
 //! cascade, whose exponent tells a critical branching cascade (p(S) ~ S^-3/2) from a lone run;
 //! and its shape: how many columns it touched and how deep below the surface (the highest rest
-//! particle of each column when the grain was dropped) it set grains moving.
+//! particle of each column when the grain was dropped) it set grains moving. Its last line fits
+//! p(S) ~ S^-tau_S and median T ~ S^z over the octaves S = 1-2 ... 255-510 (least squares) and
+//! prints the lifetime exponent y = 1 + (tau_S - 1) / z the cascades alone would give.
 //!
 //! ```text
 //! cargo run --release --example lone_walk -- RULES_DIR SIZE P_MU WARMUP GRAINS [SEED [P_G [P_K]]]
@@ -235,6 +237,9 @@ fn main() {
     println!(
         "avalanches by rest particles set moving S (octaves of S + 1): count, density per unit S, median T, median T until the last mover stopped, share spilling; mean columns touched, mean deepest row below the surface, share of S at depth 0 / 1 / 2 / 3 / 4-7 / 8+"
     );
+    // Least-squares slopes over the octaves S = 1-2 ... 255-510 holding at least 3 avalanches:
+    // tau_S of the density, z of the median T against the octave's centre sqrt(lo * hi).
+    let mut fit = Vec::new();
     for (o, (c, ts, sp, tm)) in by_size.iter_mut().enumerate() {
         if *c > 0 {
             ts.sort_unstable();
@@ -258,6 +263,30 @@ fn main() {
                 deepest as f64 / *c as f64,
                 shares.join(" / ")
             );
+            let (lo, hi) = ((1u64 << o) - 1, (2u64 << o) - 2);
+            if (1..=8).contains(&o) && *c >= 3 {
+                let density = *c as f64 / grains as f64 / (1u64 << o) as f64;
+                let centre = ((lo * hi) as f64).sqrt().ln();
+                fit.push((centre, density.ln(), (ts[ts.len() / 2] as f64).ln()));
+            }
         }
+    }
+    if fit.len() >= 3 {
+        let slope = |y: fn(&(f64, f64, f64)) -> f64| {
+            let n = fit.len() as f64;
+            let (mx, my) = (
+                fit.iter().map(|f| f.0).sum::<f64>() / n,
+                fit.iter().map(y).sum::<f64>() / n,
+            );
+            let sxy: f64 = fit.iter().map(|f| (f.0 - mx) * (y(f) - my)).sum();
+            let sxx: f64 = fit.iter().map(|f| (f.0 - mx).powi(2)).sum();
+            sxy / sxx
+        };
+        let (tau, z) = (-slope(|f| f.1), slope(|f| f.2));
+        println!(
+            "least squares over {} octaves of S (1-2 ... 255-510, >= 3 avalanches each): p(S) ~ S^-{tau:.2}, median T ~ S^{z:.2}, so y = 1 + (tau_S - 1) / z = {:.2}",
+            fit.len(),
+            1.0 + (tau - 1.0) / z
+        );
     }
 }
