@@ -1,0 +1,644 @@
+//! Rule circuits for the bit-sliced engine (issue 20, ARCHITECTURE.md "Rule circuits"): how
+//! large they are in three forms, and whether the smallest is right.
+//!
+//!     cargo run --release --no-default-features --example rule_netlists
+//!
+//! 1. Friction's each-rule as a BDD in factored form, one stop decision bit per mover direction
+//!    as an input (scheme 3's reading of an each-rule), against the flattened products the
+//!    built-in circuit holds. Inputs: the 13 bits of a node input (node byte, half-bond rests)
+//!    and 6 stop bits (bits of absent movers must not matter, so every one of the 64 vectors is
+//!    a care point); the outcome number picks among the placements of the stopped movers
+//!    (`principles::place`, equally likely). Movers that keep going fluidize the node. This is
+//!    the each-rule alone (rules/friction.rules without its perch cases).
+//! 2. Friction and gravity written as multi-level logic from the rules' structure: netlists of
+//!    and / or / and-not / xor gates over bit planes, per mover direction as the rule files
+//!    are, each checked exhaustively against the built-in table — on every input and context,
+//!    the distribution of outcomes over the decision planes (Bernoulli [U < p], scheme 3) and
+//!    the choice planes (a one-hot pick, uniform over what the rule's alternatives allow)
+//!    equals the table's, at three parameter sets. The choice planes are inputs here: drawing
+//!    them is the engine's categorical choice, not counted in the gates.
+
+use gmlg::ruleset::circuit::{CarePoint, Circuit};
+use gmlg::ruleset::expand::principles::place;
+use gmlg::ruleset::lattice::{
+    CENTRE, CTX_SUP_SE, CTX_SUP_SW, NODE_INPUTS, NodeState, OUT_FLUIDIZE, opp,
+};
+use gmlg::ruleset::tables::{DET, INVALID};
+use std::collections::HashMap;
+
+fn main() {
+    let mut points = Vec::new();
+    let mut max_pick = 1;
+    for x in 0..NODE_INPUTS {
+        let s = NodeState::from_index(x);
+        if !s.valid_arrived() {
+            continue;
+        }
+        for stops in 0..64u8 {
+            let st = stops & s.movers();
+            let kept = s.movers() & !st;
+            let placed = place(s, st);
+            if placed.is_empty() {
+                continue; // no room to stop these movers: the each-rule leaves it out too
+            }
+            max_pick = max_pick.max(placed.len());
+            for (o, p) in placed.iter().enumerate() {
+                points.push(CarePoint {
+                    input: (x | (stops as usize) << 13) as u32,
+                    branch: 0,
+                    pick: o as u32,
+                    code: p.encode(kept != 0),
+                });
+            }
+        }
+    }
+    let pick_bits = (usize::BITS - (max_pick - 1).leading_zeros()) as u8;
+    let c = Circuit::synthesize_points(19, 0, pick_bits, &points);
+    println!(
+        "factored each-rule: {} care points, {} variables, {} nodes, {} word operations, depth {}",
+        points.len(),
+        c.n_vars(),
+        c.nodes.len(),
+        c.operations(),
+        c.depth()
+    );
+    let f = &gmlg::engine::builtin::tables().friction;
+    let flat = &gmlg::engine::builtin::circuits()[1];
+    println!(
+        "built-in friction (flattened products, perch cases included): {} care points, {} nodes, {} word operations",
+        Circuit::care_points(f),
+        flat.nodes.len(),
+        flat.operations()
+    );
+    let mut net = Net::default();
+    let outputs = structural_friction(&mut net);
+    let ops = net.ops(&outputs);
+    println!(
+        "structural friction (the each-rule per direction and the perch cases as and / or / and-not / xor gates): {ops} word operations for 64 sites ({:.2} a site), given the 6 stop planes and the 6 centre-choice planes",
+        ops as f64 / 64.0
+    );
+    for p_mu in [0.2, 0.5, 0.9] {
+        let (entries, lanes, worst) = check_structural(&net, &outputs, [0.5, p_mu, 0.15]);
+        println!(
+            "  against the built-in friction table at p_mu {p_mu}: {entries} entries, {lanes} lanes, largest difference in an outcome's probability {worst:.1e}"
+        );
+        assert!(
+            worst < 1e-9,
+            "the structural netlist disagrees with the table"
+        );
+    }
+    let mut net = Net::default();
+    let outputs = structural_gravity(&mut net);
+    let ops = net.ops(&outputs);
+    println!(
+        "structural gravity (the movers pass's turns and landings, then the rest pass's releases, as gates): {ops} word operations for 64 sites ({:.2} a site), given the decision and choice planes",
+        ops as f64 / 64.0
+    );
+    for (p_mu, p_g) in [(0.2, 0.15), (0.5, 0.15), (0.9, 0.6)] {
+        let (entries, lanes, worst) = check_gravity(&net, &outputs, [0.5, p_mu, p_g]);
+        println!(
+            "  against the built-in gravity table at p_mu {p_mu}, p_g {p_g}: {entries} entries, {lanes} lanes, largest difference in an outcome's probability {worst:.1e}"
+        );
+        assert!(
+            worst < 1e-9,
+            "the structural gravity netlist disagrees with the table"
+        );
+    }
+}
+
+/// A netlist over 64-lane words, hash-consed, with constants folded; every gate is one word
+/// operation.
+#[derive(Default)]
+struct Net {
+    gates: Vec<Gate>,
+    seen: HashMap<Gate, usize>,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, Hash)]
+enum Gate {
+    Input(usize),
+    Zero,
+    And(usize, usize),
+    Or(usize, usize),
+    /// a and not b
+    AndNot(usize, usize),
+    Xor(usize, usize),
+}
+
+impl Net {
+    fn add(&mut self, g: Gate) -> usize {
+        if let Some(&i) = self.seen.get(&g) {
+            return i;
+        }
+        self.gates.push(g);
+        self.seen.insert(g, self.gates.len() - 1);
+        self.gates.len() - 1
+    }
+    fn zero(&mut self) -> usize {
+        self.add(Gate::Zero)
+    }
+    fn is_zero(&self, a: usize) -> bool {
+        self.gates[a] == Gate::Zero
+    }
+    fn and(&mut self, a: usize, b: usize) -> usize {
+        if self.is_zero(a) || self.is_zero(b) {
+            return self.zero();
+        }
+        self.add(Gate::And(a.min(b), a.max(b)))
+    }
+    fn or(&mut self, a: usize, b: usize) -> usize {
+        match (self.is_zero(a), self.is_zero(b)) {
+            (true, _) => b,
+            (_, true) => a,
+            _ => self.add(Gate::Or(a.min(b), a.max(b))),
+        }
+    }
+    fn and_not(&mut self, a: usize, b: usize) -> usize {
+        match (self.is_zero(a), self.is_zero(b)) {
+            (true, _) => self.zero(),
+            (_, true) => a,
+            _ => self.add(Gate::AndNot(a, b)),
+        }
+    }
+    fn xor(&mut self, a: usize, b: usize) -> usize {
+        self.add(Gate::Xor(a.min(b), a.max(b)))
+    }
+    /// Gates the outputs depend on.
+    fn ops(&self, outputs: &[usize]) -> usize {
+        let mut live = vec![false; self.gates.len()];
+        let mut stack = outputs.to_vec();
+        while let Some(i) = stack.pop() {
+            if std::mem::replace(&mut live[i], true) {
+                continue;
+            }
+            if let Gate::And(a, b) | Gate::Or(a, b) | Gate::AndNot(a, b) | Gate::Xor(a, b) =
+                self.gates[i]
+            {
+                stack.extend([a, b]);
+            }
+        }
+        (0..self.gates.len())
+            .filter(|&i| live[i] && !matches!(self.gates[i], Gate::Input(_) | Gate::Zero))
+            .count()
+    }
+    fn eval(&self, inputs: &[u64]) -> Vec<u64> {
+        let mut v = vec![0u64; self.gates.len()];
+        for (i, g) in self.gates.iter().enumerate() {
+            v[i] = match *g {
+                Gate::Input(k) => inputs[k],
+                Gate::Zero => 0,
+                Gate::And(a, b) => v[a] & v[b],
+                Gate::Or(a, b) => v[a] | v[b],
+                Gate::AndNot(a, b) => v[a] & !v[b],
+                Gate::Xor(a, b) => v[a] ^ v[b],
+            };
+        }
+        v
+    }
+}
+
+/// Input planes of the structural netlist.
+const IN_M: usize = 0; // 6 movers
+const IN_O: usize = 6; // the centre rest particle
+const IN_R: usize = 7; // 6 half-bond rests
+const IN_SE: usize = 13; // supported(SE)
+const IN_SW: usize = 14; // supported(SW)
+const IN_S: usize = 15; // 6 stop decisions [U_d < p_mu]
+const IN_C: usize = 21; // 6, one-hot: the stopper that takes the centre if it is free
+const N_IN: usize = 27;
+
+/// Friction written from its rules: each arriving mover stops (s_d) or keeps going; stoppers
+/// rest on the half-bond they arrived through, except the chosen one (c_d), which takes the
+/// centre when it is free; a mover that keeps going fluidizes the node, and so does a lone
+/// mover arriving at a perched node (one lower diagonal supports), whatever it does. Outputs:
+/// 6 movers, the centre, 6 half-bonds, the flag.
+fn structural_friction(n: &mut Net) -> Vec<usize> {
+    let input: Vec<usize> = (0..N_IN).map(|k| n.add(Gate::Input(k))).collect();
+    let (m, o, r) = (&input[IN_M..IN_M + 6], input[IN_O], &input[IN_R..IN_R + 6]);
+    let (s, c) = (&input[IN_S..IN_S + 6], &input[IN_C..IN_C + 6]);
+    let stop: Vec<usize> = (0..6).map(|d| n.and(m[d], s[d])).collect();
+    let keep: Vec<usize> = (0..6).map(|d| n.and_not(m[d], s[d])).collect();
+    let to_centre: Vec<usize> = (0..6).map(|d| n.and_not(c[d], o)).collect();
+    let mut out = keep.clone();
+    let mut centre = o;
+    for &t in &to_centre {
+        centre = n.or(centre, t);
+    }
+    out.push(centre);
+    for (k, &rk) in r.iter().enumerate() {
+        // A stopper of direction opp(k) arrived through half-bond k.
+        let a = opp(k);
+        let rests = n.and_not(stop[a], to_centre[a]);
+        out.push(n.or(rk, rests));
+    }
+    let (mut any, mut two) = (m[0], n.zero());
+    for &x in &m[1..] {
+        let both = n.and(any, x);
+        two = n.or(two, both);
+        any = n.or(any, x);
+    }
+    let lone = n.and_not(any, two);
+    let perched = n.xor(input[IN_SE], input[IN_SW]);
+    let mut fluid = n.and(perched, lone);
+    for &k in &keep {
+        fluid = n.or(fluid, k);
+    }
+    out.push(fluid);
+    out
+}
+
+/// One lane of the check: a context, an input, the probability of its stop and centre
+/// choices, and its input planes.
+struct Lane {
+    ctx: usize,
+    x: usize,
+    weight: f64,
+    planes: [bool; N_IN],
+}
+
+/// The structural netlist's distribution of outcomes on every friction input and context
+/// against the built-in table's at parameters `p` (p_k, p_mu, p_g): the stop decisions
+/// independent with p_mu, the centre's stopper uniform. Returns (entries, lanes evaluated,
+/// largest difference in an outcome's probability).
+fn check_structural(n: &Net, outputs: &[usize], p: [f64; 3]) -> (usize, usize, f64) {
+    let ts = gmlg::engine::builtin::tables();
+    let f = &ts.friction;
+    let mut lanes = Vec::new();
+    let mut entries = 0;
+    for ci in 0..f.n_ctx as usize {
+        let full: u8 = f
+            .ctx_bits
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| ci & (1 << k) != 0)
+            .fold(0, |a, (_, &b)| a | 1 << b);
+        for x in 0..NODE_INPUTS {
+            if f.entries[ci * NODE_INPUTS + x] == INVALID {
+                continue;
+            }
+            entries += 1;
+            let st = NodeState::from_index(x);
+            let mv = st.movers();
+            for stops in (0..64u8).filter(|s| s & !mv == 0) {
+                let k = stops.count_ones() as i32;
+                let w = p[1].powi(k) * (1.0 - p[1]).powi(mv.count_ones() as i32 - k);
+                let choices: Vec<u8> = if stops != 0 && !st.centre() {
+                    (0..6)
+                        .filter(|d| stops & (1 << d) != 0)
+                        .map(|d| 1 << d)
+                        .collect()
+                } else {
+                    vec![0]
+                };
+                for &c in &choices {
+                    let mut planes = [false; N_IN];
+                    for d in 0..6 {
+                        planes[IN_M + d] = mv & (1 << d) != 0;
+                        planes[IN_R + d] = st.hb & (1 << d) != 0;
+                        planes[IN_S + d] = stops & (1 << d) != 0;
+                        planes[IN_C + d] = c & (1 << d) != 0;
+                    }
+                    planes[IN_O] = st.node & CENTRE != 0;
+                    planes[IN_SE] = full & CTX_SUP_SE != 0;
+                    planes[IN_SW] = full & CTX_SUP_SW != 0;
+                    lanes.push(Lane {
+                        ctx: ci,
+                        x,
+                        weight: w / choices.len() as f64,
+                        planes,
+                    });
+                }
+            }
+        }
+    }
+    let mut got: HashMap<(usize, usize), HashMap<u32, f64>> = HashMap::new();
+    for chunk in lanes.chunks(64) {
+        let mut words = [0u64; N_IN];
+        for (l, lane) in chunk.iter().enumerate() {
+            for (k, &b) in lane.planes.iter().enumerate() {
+                words[k] |= (b as u64) << l;
+            }
+        }
+        let v = n.eval(&words);
+        for (l, lane) in chunk.iter().enumerate() {
+            let bit = |o: usize| (v[outputs[o]] >> l) & 1 != 0;
+            let node = (0..7).fold(0u32, |a, i| a | (bit(i) as u32) << i);
+            let hb = (0..6).fold(0u32, |a, i| a | (bit(7 + i) as u32) << i);
+            let code = node | hb << 8 | if bit(13) { OUT_FLUIDIZE } else { 0 };
+            *got.entry((lane.ctx, lane.x))
+                .or_default()
+                .entry(code)
+                .or_default() += lane.weight;
+        }
+    }
+    let mut worst: f64 = 0.0;
+    for ((ci, x), dist) in &got {
+        let e = f.entries[ci * NODE_INPUTS + x];
+        let mut want: HashMap<u32, f64> = HashMap::new();
+        for (expr, outs) in f.branches(e) {
+            let q = if e & DET != 0 {
+                1.0
+            } else {
+                ts.exprs[expr as usize].eval(p)
+            };
+            for o in &outs {
+                *want.entry(*o).or_default() += q / outs.len() as f64;
+            }
+        }
+        for code in want.keys().chain(dist.keys()) {
+            let d = (want.get(code).unwrap_or(&0.0) - dist.get(code).unwrap_or(&0.0)).abs();
+            worst = worst.max(d);
+        }
+    }
+    (entries, lanes.len(), worst)
+}
+
+/// Input planes of the structural gravity netlist.
+const G_M: usize = 0; // 6 movers
+const G_O: usize = 6; // the centre
+const G_R: usize = 7; // 6 half-bond rests
+const G_SE: usize = 13; // supported(SE)
+const G_SW: usize = 14; // supported(SW)
+const G_E: usize = 15; // empty(S)
+const G_T: usize = 16; // 6 turn decisions [U_d < p_g] (N, NE, SE, -, SW, NW)
+const G_L: usize = 22; // a lone falling grain lands / is trapped [U < p_mu]
+const G_Q: usize = 23; // ... else scattered up NE (0) or NW (1)
+const G_F: usize = 24; // a rest particle is released [U < p_g]
+const G_D: usize = 25; // ... toward SE (0) or SW (1) when neither lower side supports
+const G_X: usize = 26; // 7, one-hot: which rest particle goes (centre, half-bonds 0..5)
+const G_IN: usize = 33;
+
+/// Gravity written from its rules (rules/gravity.rules), two passes. Movers: a lone S mover
+/// over an occupied node lands with p_mu, else rolls toward the one open lower side or, in a
+/// pocket, is scattered up NE or NW; otherwise N, NE, SE, SW, NW turn down (S, SE, S, S, SW)
+/// with p_g, in direction order, when the target mover slot and its half-bond are free. Rest:
+/// with p_g one rest particle (the one-hot choice) leaves as a mover S over an empty node,
+/// toward the only unsupported lower side, or toward either when neither supports, if that
+/// mover slot is free. Outputs: 6 movers, the centre, 6 half-bonds.
+fn structural_gravity(n: &mut Net) -> Vec<usize> {
+    let i: Vec<usize> = (0..G_IN).map(|k| n.add(Gate::Input(k))).collect();
+    let (m, o, r) = (&i[G_M..G_M + 6], i[G_O], &i[G_R..G_R + 6]);
+    let (se, sw, e) = (i[G_SE], i[G_SW], i[G_E]);
+    let t = &i[G_T..G_T + 6];
+    let x = &i[G_X..G_X + 7];
+    // Movers pass. A lone S mover: nothing else in the node.
+    let mut others = o;
+    for (d, &md) in m.iter().enumerate() {
+        if d != 3 {
+            others = n.or(others, md);
+        }
+    }
+    for &rk in r {
+        others = n.or(others, rk);
+    }
+    let lone_s = n.and_not(m[3], others);
+    let lone_over = n.and_not(lone_s, e);
+    let both = n.and(se, sw);
+    let one_side = n.xor(se, sw);
+    let falls_on = n.and_not(lone_over, i[G_L]); // not trapped
+    let rolls = n.and(falls_on, one_side);
+    let roll_se = n.and(rolls, sw); // SW supports: roll toward SE
+    let roll_sw = n.and(rolls, se);
+    let scatter = n.and(falls_on, both);
+    let up_nw = n.and(scatter, i[G_Q]);
+    let up_ne = n.and_not(scatter, i[G_Q]);
+    let cased = lone_over;
+    // Each-rules, where no case applies, in direction order.
+    let mut mv: Vec<usize> = m.to_vec();
+    for (from, to) in [(0usize, 3usize), (1, 2), (2, 3), (4, 3), (5, 4)] {
+        let want = n.and(m[from], t[from]);
+        let want = n.and_not(want, cased);
+        let blocked = n.or(mv[to], r[to]);
+        let go = n.and_not(want, blocked);
+        mv[from] = n.and_not(mv[from], go);
+        mv[to] = n.or(mv[to], go);
+    }
+    // The cases: the lone S mover leaves S for SE, SW, NE or NW.
+    let rolls_off = n.or(roll_se, roll_sw);
+    let goes_up = n.or(up_ne, up_nw);
+    let leaves = n.or(rolls_off, goes_up);
+    mv[3] = n.and_not(mv[3], leaves);
+    mv[2] = n.or(mv[2], roll_se);
+    mv[4] = n.or(mv[4], roll_sw);
+    mv[1] = n.or(mv[1], up_ne);
+    mv[5] = n.or(mv[5], up_nw);
+    // Rest pass.
+    let mut rest_any = o;
+    for &rk in r {
+        rest_any = n.or(rest_any, rk);
+    }
+    let fires = n.and(rest_any, i[G_F]);
+    let to_s = n.and(fires, e);
+    let occupied_fires = n.and_not(fires, e);
+    let no_se = n.and_not(occupied_fires, se);
+    let none_support = n.and_not(no_se, sw);
+    let with_sw = n.and(occupied_fires, sw);
+    let only_sw = n.and_not(with_sw, se);
+    let with_se = n.and(occupied_fires, se);
+    let only_se = n.and_not(with_se, sw);
+    let either_se = n.and_not(none_support, i[G_D]);
+    let either_sw = n.and(none_support, i[G_D]);
+    let to_se = n.or(only_sw, either_se);
+    let to_sw = n.or(only_se, either_sw);
+    let mut x_any = x[0];
+    for &xk in &x[1..] {
+        x_any = n.or(x_any, xk);
+    }
+    let mut out = mv.clone();
+    let mut go_any = n.zero();
+    for (dir, want) in [(3usize, to_s), (2, to_se), (4, to_sw)] {
+        let want = n.and(want, x_any);
+        let go = n.and_not(want, mv[dir]);
+        out[dir] = n.or(out[dir], go);
+        go_any = n.or(go_any, go);
+    }
+    let take_o = n.and(go_any, x[0]);
+    out.push(n.and_not(o, take_o));
+    for (k, &rk) in r.iter().enumerate() {
+        let take = n.and(go_any, x[1 + k]);
+        out.push(n.and_not(rk, take));
+    }
+    out
+}
+
+/// The structural gravity netlist's distribution on every gravity input and context against
+/// the built-in table's: turn and release decisions independent with p_g, landing with p_mu,
+/// the scatter side with 1/2. The release's choice is what the expander's `release` and `|`
+/// mean: uniform over the distinct resulting states of every alternative direction (a
+/// direction whose mover slot is taken after the movers pass, or whose half-bond no removal
+/// frees, gives the state unchanged), so this check takes the movers pass's output from a
+/// first evaluation with no release, then enumerates the choices (direction plane, one-hot
+/// particle) over that set.
+fn check_gravity(n: &Net, outputs: &[usize], p: [f64; 3]) -> (usize, usize, f64) {
+    let ts = gmlg::engine::builtin::tables();
+    let f = &ts.gravity;
+    let (p_mu, p_g) = (p[1], p[2]);
+    // Stage 1: every input, context and decision vector (5 turns, land, scatter side,
+    // release), weighted, with no particle chosen.
+    let mut first: Vec<(usize, usize, f64, [bool; G_IN])> = Vec::new();
+    let mut entries = 0;
+    for ci in 0..f.n_ctx as usize {
+        let full: u8 = f
+            .ctx_bits
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| ci & (1 << k) != 0)
+            .fold(0, |a, (_, &b)| a | 1 << b);
+        let (se, sw, e) = (
+            full & CTX_SUP_SE != 0,
+            full & CTX_SUP_SW != 0,
+            full & 8 != 0,
+        );
+        for x in 0..NODE_INPUTS {
+            if f.entries[ci * NODE_INPUTS + x] == INVALID {
+                continue;
+            }
+            entries += 1;
+            let st = NodeState::from_index(x);
+            for bits in 0..256u32 {
+                let b = |k: u32| bits & (1 << k) != 0;
+                let mut w = 1.0;
+                for k in 0..5 {
+                    w *= if b(k) { p_g } else { 1.0 - p_g };
+                }
+                w *= if b(5) { p_mu } else { 1.0 - p_mu };
+                w *= 0.5;
+                w *= if b(7) { p_g } else { 1.0 - p_g };
+                let mut planes = [false; G_IN];
+                for d in 0..6 {
+                    planes[G_M + d] = st.node & (1 << d) != 0;
+                    planes[G_R + d] = st.hb & (1 << d) != 0;
+                }
+                planes[G_O] = st.centre();
+                planes[G_SE] = se;
+                planes[G_SW] = sw;
+                planes[G_E] = e;
+                for (k, d) in [0usize, 1, 2, 4, 5].into_iter().enumerate() {
+                    planes[G_T + d] = b(k as u32);
+                }
+                planes[G_L] = b(5);
+                planes[G_Q] = b(6);
+                planes[G_F] = b(7);
+                first.push((ci, x, w, planes));
+            }
+        }
+    }
+    // Stage 2: the movers after the movers pass (the outputs with no particle chosen), then
+    // the release's choices.
+    let mut lanes: Vec<(usize, usize, f64, [bool; G_IN])> = Vec::new();
+    for chunk in first.chunks(64) {
+        let mut words = [0u64; G_IN];
+        for (l, lane) in chunk.iter().enumerate() {
+            for (k, &bit) in lane.3.iter().enumerate() {
+                words[k] |= (bit as u64) << l;
+            }
+        }
+        let v = n.eval(&words);
+        for (l, &(ci, x, w, planes)) in chunk.iter().enumerate() {
+            let moved = (0..6).fold(0u8, |a, d| a | (((v[outputs[d]] >> l) & 1) as u8) << d);
+            let st = NodeState::from_index(x);
+            let (se, sw, e) = (planes[G_SE], planes[G_SW], planes[G_E]);
+            let alternatives: Vec<usize> = if !planes[G_F] || st.rest() == 0 {
+                vec![]
+            } else if e {
+                vec![3]
+            } else if !se && sw {
+                vec![2]
+            } else if se && !sw {
+                vec![4]
+            } else if !se && !sw {
+                vec![2, 4]
+            } else {
+                vec![]
+            };
+            // (direction, particle slot) or None for the state unchanged, distinct.
+            let mut choices: Vec<Option<(usize, usize)>> = Vec::new();
+            for &d in &alternatives {
+                let present: Vec<usize> = (0..7)
+                    .filter(|&k| {
+                        if k == 0 {
+                            st.centre()
+                        } else {
+                            st.hb & (1 << (k - 1)) != 0
+                        }
+                    })
+                    .collect();
+                let valid: Vec<usize> = if moved & (1 << d) != 0 {
+                    vec![]
+                } else if st.hb & (1 << d) != 0 {
+                    vec![1 + d]
+                } else {
+                    present
+                };
+                if valid.is_empty() && !choices.contains(&None) {
+                    choices.push(None);
+                }
+                for k in valid {
+                    choices.push(Some((d, k)));
+                }
+            }
+            if choices.is_empty() {
+                choices.push(None);
+            }
+            for c in &choices {
+                let mut pl = planes;
+                if let Some((d, k)) = c {
+                    pl[G_D] = *d == 4;
+                    pl[G_X + k] = true;
+                }
+                lanes.push((ci, x, w / choices.len() as f64, pl));
+            }
+        }
+    }
+    let mut got: HashMap<(usize, usize), HashMap<u32, f64>> = HashMap::new();
+    for chunk in lanes.chunks(64) {
+        let mut words = [0u64; G_IN];
+        for (l, lane) in chunk.iter().enumerate() {
+            for (k, &bit) in lane.3.iter().enumerate() {
+                words[k] |= (bit as u64) << l;
+            }
+        }
+        let v = n.eval(&words);
+        for (l, lane) in chunk.iter().enumerate() {
+            let bit = |o: usize| (v[outputs[o]] >> l) & 1 != 0;
+            let node = (0..7).fold(0u32, |a, i| a | (bit(i) as u32) << i);
+            let hb = (0..6).fold(0u32, |a, i| a | (bit(7 + i) as u32) << i);
+            *got.entry((lane.0, lane.1))
+                .or_default()
+                .entry(node | hb << 8)
+                .or_default() += lane.2;
+        }
+    }
+    let mut worst: f64 = 0.0;
+    let mut shown = 0;
+    for ((ci, x), dist) in &got {
+        let e = f.entries[ci * NODE_INPUTS + x];
+        let mut want: HashMap<u32, f64> = HashMap::new();
+        for (expr, outs) in f.branches(e) {
+            let q = if e & DET != 0 {
+                1.0
+            } else {
+                ts.exprs[expr as usize].eval(p)
+            };
+            for o in &outs {
+                *want.entry(*o).or_default() += q / outs.len() as f64;
+            }
+        }
+        let mut bad = 0.0f64;
+        for code in want.keys().chain(dist.keys()) {
+            let d = (want.get(code).unwrap_or(&0.0) - dist.get(code).unwrap_or(&0.0)).abs();
+            bad = bad.max(d);
+        }
+        if bad > 1e-9 && shown < 5 {
+            shown += 1;
+            eprintln!(
+                "  ctx {ci} input {}: table {:?} netlist {:?}",
+                NodeState::from_index(*x).notation(),
+                want,
+                dist
+            );
+        }
+        worst = worst.max(bad);
+    }
+    (entries, lanes.len(), worst)
+}
