@@ -10,7 +10,7 @@
 //!    a care point); the outcome number picks among the placements of the stopped movers
 //!    (`principles::place`, equally likely). Movers that keep going fluidize the node. This is
 //!    the each-rule alone (rules/friction.rules without its perch cases).
-//! 2. Friction and gravity written as multi-level logic from the rules' structure: netlists of
+//! 2. Friction, gravity and the bond written as multi-level logic from the rules' structure: netlists of
 //!    and / or / and-not / xor gates over bit planes, per mover direction as the rule files
 //!    are, each checked exhaustively against the built-in table — on every input and context,
 //!    the distribution of outcomes over the decision planes (Bernoulli [U < p], scheme 3) and
@@ -21,7 +21,8 @@
 use gmlg::ruleset::circuit::{CarePoint, Circuit};
 use gmlg::ruleset::expand::principles::place;
 use gmlg::ruleset::lattice::{
-    CENTRE, CTX_SUP_SE, CTX_SUP_SW, NODE_INPUTS, NodeState, OUT_FLUIDIZE, opp,
+    BOND_INPUTS, BULK_KINDS, CENTRE, CTX_SUP_SE, CTX_SUP_SW, NODE_INPUTS, NodeState, OUT_FLUIDIZE,
+    SIDE_M, SIDE_R, SIDE_W, bond_from_index, bond_out, opp,
 };
 use gmlg::ruleset::tables::{DET, INVALID};
 use std::collections::HashMap;
@@ -104,6 +105,182 @@ fn main() {
             "the structural gravity netlist disagrees with the table"
         );
     }
+    let mut net = Net::default();
+    let outputs = structural_bond(&mut net);
+    let ops = net.ops(&outputs);
+    println!(
+        "structural bond (its nine cases as gates): {ops} word operations for 64 bonds ({:.2} a bond), given the decision planes",
+        ops as f64 / 64.0
+    );
+    for (p_k, p_g) in [(0.5, 0.15), (0.2, 0.6), (0.9, 0.3)] {
+        let (entries, lanes, worst) = check_bond(&net, &outputs, [p_k, 0.5, p_g]);
+        println!(
+            "  against the built-in bond table at p_k {p_k}, p_g {p_g}: {entries} entries, {lanes} lanes, largest difference in an outcome's probability {worst:.1e}"
+        );
+        assert!(
+            worst < 1e-9,
+            "the structural bond netlist disagrees with the table"
+        );
+    }
+}
+
+/// Input planes of the structural bond netlist: X side (mover heading along the bond, rest),
+/// Y side (mover, rest, solid), whether each end is bulk, and the decisions.
+const B_XM: usize = 0;
+const B_XR: usize = 1;
+const B_YM: usize = 2;
+const B_YR: usize = 3;
+const B_YW: usize = 4;
+const B_BX: usize = 5;
+const B_BY: usize = 6;
+const B_EL: usize = 7; // an elastic impact [U < p_k] (head-on, exchange)
+const B_SO: usize = 8; // a set-off at a bulk contact [U < p_k p_g]
+const B_IN: usize = 9;
+
+/// The bond family written from rules/bond.rules: a lone mover streams; two movers pass with
+/// p_k, else both stop; a mover meeting a rest particle stops, and sets it off (into its
+/// node) with p_k p_g if that node is bulk (fluidizing it), with p_k if it is not; a mover
+/// against the wall stops. Outputs: X arriving, X rest, Y arriving, Y rest, Y wall, fluidize
+/// X, fluidize Y.
+fn structural_bond(n: &mut Net) -> Vec<usize> {
+    let i: Vec<usize> = (0..B_IN).map(|k| n.add(Gate::Input(k))).collect();
+    let (xm, xr, ym, yr, yw) = (i[B_XM], i[B_XR], i[B_YM], i[B_YR], i[B_YW]);
+    let (bx, by, el, so) = (i[B_BX], i[B_BY], i[B_EL], i[B_SO]);
+    let x_busy = n.or(xm, xr);
+    let y_rest_or_wall = n.or(yr, yw);
+    let y_busy = n.or(ym, y_rest_or_wall);
+    let head_on = n.and(xm, ym);
+    let bounce = n.and(head_on, el);
+    let both_stop = n.and_not(head_on, el);
+    // A mover meets the other end's rest particle; the chance it sets it off depends on
+    // whether that end is bulk.
+    let set_y = {
+        let a = n.and(by, so);
+        let b = n.and_not(el, by);
+        n.or(a, b)
+    };
+    let set_x = {
+        let a = n.and(bx, so);
+        let b = n.and_not(el, bx);
+        n.or(a, b)
+    };
+    let x_hits = n.and(xm, yr);
+    let y_hits = n.and(ym, xr);
+    let to_y = n.and(x_hits, set_y);
+    let to_x = n.and(y_hits, set_x);
+    let stream_x = n.and_not(ym, x_busy); // Y's mover streams into X
+    let stream_y = n.and_not(xm, y_busy);
+    let x_a = {
+        let a = n.or(stream_x, bounce);
+        n.or(a, to_x)
+    };
+    let x_r = {
+        let keep = n.and_not(xr, to_x);
+        let stops = n.and(xm, y_rest_or_wall); // against a rest particle or the wall
+        let a = n.or(keep, stops);
+        n.or(a, both_stop)
+    };
+    let y_a = {
+        let a = n.or(stream_y, bounce);
+        n.or(a, to_y)
+    };
+    let y_r = {
+        let keep = n.and_not(yr, to_y);
+        let a = n.or(keep, y_hits);
+        n.or(a, both_stop)
+    };
+    let f_x = n.and(to_x, bx);
+    let f_y = n.and(to_y, by);
+    vec![x_a, x_r, y_a, y_r, yw, f_x, f_y]
+}
+
+/// The structural bond netlist's distribution on every bond input against the built-in
+/// table's at `p`: the two decisions independent, [U < p_k] and [U < p_k p_g].
+fn check_bond(n: &Net, outputs: &[usize], p: [f64; 3]) -> (usize, usize, f64) {
+    let ts = gmlg::engine::builtin::tables();
+    let f = &ts.bond;
+    let (p_el, p_so) = (p[0], p[0] * p[2]);
+    let mut lanes: Vec<(usize, f64, [bool; B_IN])> = Vec::new();
+    let mut entries = 0;
+    for idx in 0..BOND_INPUTS {
+        if f.entries[idx] == INVALID {
+            continue;
+        }
+        entries += 1;
+        let (x, y, kx, ky) = bond_from_index(idx);
+        for bits in 0..4u32 {
+            let (el, so) = (bits & 1 != 0, bits & 2 != 0);
+            let w = if el { p_el } else { 1.0 - p_el } * if so { p_so } else { 1.0 - p_so };
+            let mut pl = [false; B_IN];
+            pl[B_XM] = x == SIDE_M;
+            pl[B_XR] = x == SIDE_R;
+            pl[B_YM] = y == SIDE_M;
+            pl[B_YR] = y == SIDE_R;
+            pl[B_YW] = y == SIDE_W;
+            pl[B_BX] = BULK_KINDS & (1 << kx) != 0;
+            pl[B_BY] = BULK_KINDS & (1 << ky) != 0;
+            pl[B_EL] = el;
+            pl[B_SO] = so;
+            lanes.push((idx, w, pl));
+        }
+    }
+    let mut got: HashMap<usize, HashMap<u32, f64>> = HashMap::new();
+    for chunk in lanes.chunks(64) {
+        let mut words = [0u64; B_IN];
+        for (l, lane) in chunk.iter().enumerate() {
+            for (k, &bit) in lane.2.iter().enumerate() {
+                words[k] |= (bit as u64) << l;
+            }
+        }
+        let v = n.eval(&words);
+        for (l, lane) in chunk.iter().enumerate() {
+            let bit = |o: usize| (v[outputs[o]] >> l) & 1 != 0;
+            let side = |a: bool, r: bool, w: bool| -> u8 {
+                if w {
+                    SIDE_W
+                } else if a {
+                    SIDE_M
+                } else if r {
+                    SIDE_R
+                } else {
+                    0
+                }
+            };
+            let code = bond_out(
+                side(bit(0), bit(1), false),
+                side(bit(2), bit(3), bit(4)),
+                bit(5),
+                bit(6),
+            );
+            *got.entry(lane.0).or_default().entry(code).or_default() += lane.1;
+        }
+    }
+    let mut worst: f64 = 0.0;
+    for (idx, dist) in &got {
+        let e = f.entries[*idx];
+        let mut want: HashMap<u32, f64> = HashMap::new();
+        for (expr, outs) in f.branches(e) {
+            let q = if e & DET != 0 {
+                1.0
+            } else {
+                ts.exprs[expr as usize].eval(p)
+            };
+            for o in &outs {
+                *want.entry(*o).or_default() += q / outs.len() as f64;
+            }
+        }
+        for code in want.keys().chain(dist.keys()) {
+            let d = (want.get(code).unwrap_or(&0.0) - dist.get(code).unwrap_or(&0.0)).abs();
+            if d > 1e-9 {
+                eprintln!(
+                    "  bond input {:?}: table {want:?} netlist {dist:?}",
+                    bond_from_index(*idx)
+                );
+            }
+            worst = worst.max(d);
+        }
+    }
+    (entries, lanes.len(), worst)
 }
 
 /// A netlist over 64-lane words, hash-consed, with constants folded; every gate is one word
