@@ -24,7 +24,7 @@ use gmlg::ruleset::lattice::{
     BOND_INPUTS, BULK_KINDS, CENTRE, CTX_SUP_SE, CTX_SUP_SW, NODE_INPUTS, NodeState, OUT_FLUIDIZE,
     SIDE_M, SIDE_R, SIDE_W, bond_from_index, bond_out, opp,
 };
-use gmlg::ruleset::tables::{DET, INVALID};
+use gmlg::ruleset::tables::{DET, FamilyTable, INVALID, TableSet};
 use std::collections::HashMap;
 
 fn main() {
@@ -71,216 +71,56 @@ fn main() {
         flat.nodes.len(),
         flat.operations()
     );
-    let mut net = Net::default();
-    let outputs = structural_friction(&mut net);
-    let ops = net.ops(&outputs);
-    println!(
-        "structural friction (the each-rule per direction and the perch cases as and / or / and-not / xor gates): {ops} word operations for 64 sites ({:.2} a site), given the 6 stop planes and the 6 centre-choice planes",
-        ops as f64 / 64.0
+    measure(
+        "friction (the each-rule per direction and the perch cases): 64 sites, given the 6 stop planes and the 6 centre-choice planes",
+        "friction",
+        structural_friction,
+        check_friction,
+        &[[0.5, 0.2, 0.15], [0.5, 0.5, 0.15], [0.5, 0.9, 0.15]],
     );
-    for p_mu in [0.2, 0.5, 0.9] {
-        let (entries, lanes, worst) = check_structural(&net, &outputs, [0.5, p_mu, 0.15]);
-        println!(
-            "  against the built-in friction table at p_mu {p_mu}: {entries} entries, {lanes} lanes, largest difference in an outcome's probability {worst:.1e}"
-        );
-        assert!(
-            worst < 1e-9,
-            "the structural netlist disagrees with the table"
-        );
-    }
-    let mut net = Net::default();
-    let outputs = structural_gravity(&mut net);
-    let ops = net.ops(&outputs);
-    println!(
-        "structural gravity (the movers pass's turns and landings, then the rest pass's releases, as gates): {ops} word operations for 64 sites ({:.2} a site), given the decision and choice planes",
-        ops as f64 / 64.0
+    measure(
+        "gravity (the movers pass's turns and landings, then the rest pass's releases): 64 sites, given the decision and choice planes",
+        "gravity",
+        structural_gravity,
+        check_gravity,
+        &[[0.5, 0.2, 0.15], [0.5, 0.5, 0.15], [0.5, 0.9, 0.6]],
     );
-    for (p_mu, p_g) in [(0.2, 0.15), (0.5, 0.15), (0.9, 0.6)] {
-        let (entries, lanes, worst) = check_gravity(&net, &outputs, [0.5, p_mu, p_g]);
-        println!(
-            "  against the built-in gravity table at p_mu {p_mu}, p_g {p_g}: {entries} entries, {lanes} lanes, largest difference in an outcome's probability {worst:.1e}"
-        );
-        assert!(
-            worst < 1e-9,
-            "the structural gravity netlist disagrees with the table"
-        );
-    }
-    let mut net = Net::default();
-    let outputs = structural_bond(&mut net);
-    let ops = net.ops(&outputs);
-    println!(
-        "structural bond (its nine cases as gates): {ops} word operations for 64 bonds ({:.2} a bond), given the decision planes",
-        ops as f64 / 64.0
+    measure(
+        "bond (its nine cases): 64 bonds, given the decision planes",
+        "bond",
+        structural_bond,
+        check_bond,
+        &[[0.5, 0.5, 0.15], [0.2, 0.5, 0.6], [0.9, 0.5, 0.3]],
     );
-    for (p_k, p_g) in [(0.5, 0.15), (0.2, 0.6), (0.9, 0.3)] {
-        let (entries, lanes, worst) = check_bond(&net, &outputs, [p_k, 0.5, p_g]);
-        println!(
-            "  against the built-in bond table at p_k {p_k}, p_g {p_g}: {entries} entries, {lanes} lanes, largest difference in an outcome's probability {worst:.1e}"
-        );
-        assert!(
-            worst < 1e-9,
-            "the structural bond netlist disagrees with the table"
-        );
-    }
 }
 
-/// Input planes of the structural bond netlist: X side (mover heading along the bond, rest),
-/// Y side (mover, rest, solid), whether each end is bulk, and the decisions.
-const B_XM: usize = 0;
-const B_XR: usize = 1;
-const B_YM: usize = 2;
-const B_YR: usize = 3;
-const B_YW: usize = 4;
-const B_BX: usize = 5;
-const B_BY: usize = 6;
-const B_EL: usize = 7; // an elastic impact [U < p_k] (head-on, exchange)
-const B_SO: usize = 8; // a set-off at a bulk contact [U < p_k p_g]
-const B_IN: usize = 9;
-
-/// The bond family written from rules/bond.rules: a lone mover streams; two movers pass with
-/// p_k, else both stop; a mover meeting a rest particle stops, and sets it off (into its
-/// node) with p_k p_g if that node is bulk (fluidizing it), with p_k if it is not; a mover
-/// against the wall stops. Outputs: X arriving, X rest, Y arriving, Y rest, Y wall, fluidize
-/// X, fluidize Y.
-fn structural_bond(n: &mut Net) -> Vec<usize> {
-    let i: Vec<usize> = (0..B_IN).map(|k| n.add(Gate::Input(k))).collect();
-    let (xm, xr, ym, yr, yw) = (i[B_XM], i[B_XR], i[B_YM], i[B_YR], i[B_YW]);
-    let (bx, by, el, so) = (i[B_BX], i[B_BY], i[B_EL], i[B_SO]);
-    let x_busy = n.or(xm, xr);
-    let y_rest_or_wall = n.or(yr, yw);
-    let y_busy = n.or(ym, y_rest_or_wall);
-    let head_on = n.and(xm, ym);
-    let bounce = n.and(head_on, el);
-    let both_stop = n.and_not(head_on, el);
-    // A mover meets the other end's rest particle; the chance it sets it off depends on
-    // whether that end is bulk.
-    let set_y = {
-        let a = n.and(by, so);
-        let b = n.and_not(el, by);
-        n.or(a, b)
-    };
-    let set_x = {
-        let a = n.and(bx, so);
-        let b = n.and_not(el, bx);
-        n.or(a, b)
-    };
-    let x_hits = n.and(xm, yr);
-    let y_hits = n.and(ym, xr);
-    let to_y = n.and(x_hits, set_y);
-    let to_x = n.and(y_hits, set_x);
-    let stream_x = n.and_not(ym, x_busy); // Y's mover streams into X
-    let stream_y = n.and_not(xm, y_busy);
-    let x_a = {
-        let a = n.or(stream_x, bounce);
-        n.or(a, to_x)
-    };
-    let x_r = {
-        let keep = n.and_not(xr, to_x);
-        let stops = n.and(xm, y_rest_or_wall); // against a rest particle or the wall
-        let a = n.or(keep, stops);
-        n.or(a, both_stop)
-    };
-    let y_a = {
-        let a = n.or(stream_y, bounce);
-        n.or(a, to_y)
-    };
-    let y_r = {
-        let keep = n.and_not(yr, to_y);
-        let a = n.or(keep, y_hits);
-        n.or(a, both_stop)
-    };
-    let f_x = n.and(to_x, bx);
-    let f_y = n.and(to_y, by);
-    vec![x_a, x_r, y_a, y_r, yw, f_x, f_y]
-}
-
-/// The structural bond netlist's distribution on every bond input against the built-in
-/// table's at `p`: the two decisions independent, [U < p_k] and [U < p_k p_g].
-fn check_bond(n: &Net, outputs: &[usize], p: [f64; 3]) -> (usize, usize, f64) {
-    let ts = gmlg::engine::builtin::tables();
-    let f = &ts.bond;
-    let (p_el, p_so) = (p[0], p[0] * p[2]);
-    let mut lanes: Vec<(usize, f64, [bool; B_IN])> = Vec::new();
-    let mut entries = 0;
-    for idx in 0..BOND_INPUTS {
-        if f.entries[idx] == INVALID {
-            continue;
-        }
-        entries += 1;
-        let (x, y, kx, ky) = bond_from_index(idx);
-        for bits in 0..4u32 {
-            let (el, so) = (bits & 1 != 0, bits & 2 != 0);
-            let w = if el { p_el } else { 1.0 - p_el } * if so { p_so } else { 1.0 - p_so };
-            let mut pl = [false; B_IN];
-            pl[B_XM] = x == SIDE_M;
-            pl[B_XR] = x == SIDE_R;
-            pl[B_YM] = y == SIDE_M;
-            pl[B_YR] = y == SIDE_R;
-            pl[B_YW] = y == SIDE_W;
-            pl[B_BX] = BULK_KINDS & (1 << kx) != 0;
-            pl[B_BY] = BULK_KINDS & (1 << ky) != 0;
-            pl[B_EL] = el;
-            pl[B_SO] = so;
-            lanes.push((idx, w, pl));
-        }
+/// Build a family's structural netlist, print its size and check it at each parameter set
+/// (p_k, p_mu, p_g); panics on a disagreement.
+fn measure(
+    what: &str,
+    family: &str,
+    build: fn(&mut Net) -> Vec<usize>,
+    check: fn(&Net, &[usize], [f64; 3]) -> Check,
+    params: &[[f64; 3]],
+) {
+    let mut net = Net::default();
+    let outputs = build(&mut net);
+    let ops = net.ops(&outputs);
+    println!(
+        "structural {what}: {ops} word operations ({:.2} per site or bond)",
+        ops as f64 / 64.0
+    );
+    for &p in params {
+        let c = check(&net, &outputs, p);
+        println!(
+            "  against the built-in {family} table at p_k {}, p_mu {}, p_g {}: {} entries, {} lanes, largest difference in an outcome's probability {:.1e}",
+            p[0], p[1], p[2], c.entries, c.lanes, c.worst
+        );
+        assert!(
+            c.worst < 1e-9,
+            "the structural {family} netlist disagrees with the table"
+        );
     }
-    let mut got: HashMap<usize, HashMap<u32, f64>> = HashMap::new();
-    for chunk in lanes.chunks(64) {
-        let mut words = [0u64; B_IN];
-        for (l, lane) in chunk.iter().enumerate() {
-            for (k, &bit) in lane.2.iter().enumerate() {
-                words[k] |= (bit as u64) << l;
-            }
-        }
-        let v = n.eval(&words);
-        for (l, lane) in chunk.iter().enumerate() {
-            let bit = |o: usize| (v[outputs[o]] >> l) & 1 != 0;
-            let side = |a: bool, r: bool, w: bool| -> u8 {
-                if w {
-                    SIDE_W
-                } else if a {
-                    SIDE_M
-                } else if r {
-                    SIDE_R
-                } else {
-                    0
-                }
-            };
-            let code = bond_out(
-                side(bit(0), bit(1), false),
-                side(bit(2), bit(3), bit(4)),
-                bit(5),
-                bit(6),
-            );
-            *got.entry(lane.0).or_default().entry(code).or_default() += lane.1;
-        }
-    }
-    let mut worst: f64 = 0.0;
-    for (idx, dist) in &got {
-        let e = f.entries[*idx];
-        let mut want: HashMap<u32, f64> = HashMap::new();
-        for (expr, outs) in f.branches(e) {
-            let q = if e & DET != 0 {
-                1.0
-            } else {
-                ts.exprs[expr as usize].eval(p)
-            };
-            for o in &outs {
-                *want.entry(*o).or_default() += q / outs.len() as f64;
-            }
-        }
-        for code in want.keys().chain(dist.keys()) {
-            let d = (want.get(code).unwrap_or(&0.0) - dist.get(code).unwrap_or(&0.0)).abs();
-            if d > 1e-9 {
-                eprintln!(
-                    "  bond input {:?}: table {want:?} netlist {dist:?}",
-                    bond_from_index(*idx)
-                );
-            }
-            worst = worst.max(d);
-        }
-    }
-    (entries, lanes.len(), worst)
 }
 
 /// A netlist over 64-lane words, hash-consed, with constants folded; every gate is one word
@@ -337,6 +177,14 @@ impl Net {
             _ => self.add(Gate::AndNot(a, b)),
         }
     }
+    /// The or of several gates, in order.
+    fn or_all(&mut self, xs: &[usize]) -> usize {
+        let mut acc = xs[0];
+        for &x in &xs[1..] {
+            acc = self.or(acc, x);
+        }
+        acc
+    }
     fn xor(&mut self, a: usize, b: usize) -> usize {
         self.add(Gate::Xor(a.min(b), a.max(b)))
     }
@@ -371,6 +219,107 @@ impl Net {
             };
         }
         v
+    }
+}
+
+/// One lane of a check: the table entry it stands for (context × inputs + input, or the
+/// bond index), the probability of its decisions and choices, and its input planes.
+struct Lane<const N: usize> {
+    entry: usize,
+    weight: f64,
+    planes: [bool; N],
+}
+
+/// What a check measured.
+struct Check {
+    entries: usize,
+    lanes: usize,
+    worst: f64,
+}
+
+/// The full context value (bits of `lattice::CTX_NAMES`) of a node family's context index.
+fn context_bits(f: &FamilyTable, ci: usize) -> u8 {
+    f.ctx_bits
+        .iter()
+        .enumerate()
+        .filter(|(k, _)| ci & (1 << k) != 0)
+        .fold(0, |a, (_, &b)| a | 1 << b)
+}
+
+/// The netlist's gate values for up to 64 lanes, lane l in bit l.
+fn eval_lanes<const N: usize>(n: &Net, chunk: &[Lane<N>]) -> Vec<u64> {
+    let mut words = [0u64; N];
+    for (l, lane) in chunk.iter().enumerate() {
+        for (k, &b) in lane.planes.iter().enumerate() {
+            words[k] |= (b as u64) << l;
+        }
+    }
+    n.eval(&words)
+}
+
+/// A node family's outcome code from its output bits: 6 movers and the centre, 6 half-bonds,
+/// and (friction) the flag.
+fn node_code(bit: &dyn Fn(usize) -> bool, outputs: usize) -> u32 {
+    let node = (0..7).fold(0u32, |a, i| a | (bit(i) as u32) << i);
+    let hb = (0..6).fold(0u32, |a, i| a | (bit(7 + i) as u32) << i);
+    let fluid = outputs > 13 && bit(13);
+    node | hb << 8 | if fluid { OUT_FLUIDIZE } else { 0 }
+}
+
+/// The netlist's distribution of outcome codes per table entry (from every lane, weighted)
+/// against the table's at `p` (each branch's probability shared equally by its outcomes);
+/// the first few disagreements go to stderr.
+#[allow(clippy::too_many_arguments)]
+fn compare<const N: usize>(
+    n: &Net,
+    outputs: &[usize],
+    lanes: &[Lane<N>],
+    f: &FamilyTable,
+    ts: &TableSet,
+    p: [f64; 3],
+    entries: usize,
+    code: fn(&dyn Fn(usize) -> bool, usize) -> u32,
+) -> Check {
+    let mut got: HashMap<usize, HashMap<u32, f64>> = HashMap::new();
+    for chunk in lanes.chunks(64) {
+        let v = eval_lanes(n, chunk);
+        for (l, lane) in chunk.iter().enumerate() {
+            let bit = |o: usize| (v[outputs[o]] >> l) & 1 != 0;
+            *got.entry(lane.entry)
+                .or_default()
+                .entry(code(&bit, outputs.len()))
+                .or_default() += lane.weight;
+        }
+    }
+    let mut worst: f64 = 0.0;
+    let mut shown = 0;
+    for (&entry, dist) in &got {
+        let e = f.entries[entry];
+        let mut want: HashMap<u32, f64> = HashMap::new();
+        for (expr, outs) in f.branches(e) {
+            let q = if e & DET != 0 {
+                1.0
+            } else {
+                ts.exprs[expr as usize].eval(p)
+            };
+            for o in &outs {
+                *want.entry(*o).or_default() += q / outs.len() as f64;
+            }
+        }
+        let mut bad: f64 = 0.0;
+        for c in want.keys().chain(dist.keys()) {
+            bad = bad.max((want.get(c).unwrap_or(&0.0) - dist.get(c).unwrap_or(&0.0)).abs());
+        }
+        if bad > 1e-9 && shown < 5 {
+            shown += 1;
+            eprintln!("  entry {entry}: table {want:?}, netlist {dist:?}");
+        }
+        worst = worst.max(bad);
+    }
+    Check {
+        entries,
+        lanes: lanes.len(),
+        worst,
     }
 }
 
@@ -424,31 +373,15 @@ fn structural_friction(n: &mut Net) -> Vec<usize> {
     out
 }
 
-/// One lane of the check: a context, an input, the probability of its stop and centre
-/// choices, and its input planes.
-struct Lane {
-    ctx: usize,
-    x: usize,
-    weight: f64,
-    planes: [bool; N_IN],
-}
-
-/// The structural netlist's distribution of outcomes on every friction input and context
-/// against the built-in table's at parameters `p` (p_k, p_mu, p_g): the stop decisions
-/// independent with p_mu, the centre's stopper uniform. Returns (entries, lanes evaluated,
-/// largest difference in an outcome's probability).
-fn check_structural(n: &Net, outputs: &[usize], p: [f64; 3]) -> (usize, usize, f64) {
+/// Friction's check: on every input and context, every stop vector weighted by p_mu^k
+/// (1 − p_mu)^(n − k) and the centre's stopper uniform over the stoppers.
+fn check_friction(n: &Net, outputs: &[usize], p: [f64; 3]) -> Check {
     let ts = gmlg::engine::builtin::tables();
     let f = &ts.friction;
     let mut lanes = Vec::new();
     let mut entries = 0;
     for ci in 0..f.n_ctx as usize {
-        let full: u8 = f
-            .ctx_bits
-            .iter()
-            .enumerate()
-            .filter(|(k, _)| ci & (1 << k) != 0)
-            .fold(0, |a, (_, &b)| a | 1 << b);
+        let full = context_bits(f, ci);
         for x in 0..NODE_INPUTS {
             if f.entries[ci * NODE_INPUTS + x] == INVALID {
                 continue;
@@ -479,8 +412,7 @@ fn check_structural(n: &Net, outputs: &[usize], p: [f64; 3]) -> (usize, usize, f
                     planes[IN_SE] = full & CTX_SUP_SE != 0;
                     planes[IN_SW] = full & CTX_SUP_SW != 0;
                     lanes.push(Lane {
-                        ctx: ci,
-                        x,
+                        entry: ci * NODE_INPUTS + x,
                         weight: w / choices.len() as f64,
                         planes,
                     });
@@ -488,46 +420,7 @@ fn check_structural(n: &Net, outputs: &[usize], p: [f64; 3]) -> (usize, usize, f
             }
         }
     }
-    let mut got: HashMap<(usize, usize), HashMap<u32, f64>> = HashMap::new();
-    for chunk in lanes.chunks(64) {
-        let mut words = [0u64; N_IN];
-        for (l, lane) in chunk.iter().enumerate() {
-            for (k, &b) in lane.planes.iter().enumerate() {
-                words[k] |= (b as u64) << l;
-            }
-        }
-        let v = n.eval(&words);
-        for (l, lane) in chunk.iter().enumerate() {
-            let bit = |o: usize| (v[outputs[o]] >> l) & 1 != 0;
-            let node = (0..7).fold(0u32, |a, i| a | (bit(i) as u32) << i);
-            let hb = (0..6).fold(0u32, |a, i| a | (bit(7 + i) as u32) << i);
-            let code = node | hb << 8 | if bit(13) { OUT_FLUIDIZE } else { 0 };
-            *got.entry((lane.ctx, lane.x))
-                .or_default()
-                .entry(code)
-                .or_default() += lane.weight;
-        }
-    }
-    let mut worst: f64 = 0.0;
-    for ((ci, x), dist) in &got {
-        let e = f.entries[ci * NODE_INPUTS + x];
-        let mut want: HashMap<u32, f64> = HashMap::new();
-        for (expr, outs) in f.branches(e) {
-            let q = if e & DET != 0 {
-                1.0
-            } else {
-                ts.exprs[expr as usize].eval(p)
-            };
-            for o in &outs {
-                *want.entry(*o).or_default() += q / outs.len() as f64;
-            }
-        }
-        for code in want.keys().chain(dist.keys()) {
-            let d = (want.get(code).unwrap_or(&0.0) - dist.get(code).unwrap_or(&0.0)).abs();
-            worst = worst.max(d);
-        }
-    }
-    (entries, lanes.len(), worst)
+    compare(n, outputs, &lanes, f, ts, p, entries, node_code)
 }
 
 /// Input planes of the structural gravity netlist.
@@ -646,21 +539,16 @@ fn structural_gravity(n: &mut Net) -> Vec<usize> {
 /// frees, gives the state unchanged), so this check takes the movers pass's output from a
 /// first evaluation with no release, then enumerates the choices (direction plane, one-hot
 /// particle) over that set.
-fn check_gravity(n: &Net, outputs: &[usize], p: [f64; 3]) -> (usize, usize, f64) {
+fn check_gravity(n: &Net, outputs: &[usize], p: [f64; 3]) -> Check {
     let ts = gmlg::engine::builtin::tables();
     let f = &ts.gravity;
     let (p_mu, p_g) = (p[1], p[2]);
     // Stage 1: every input, context and decision vector (5 turns, land, scatter side,
     // release), weighted, with no particle chosen.
-    let mut first: Vec<(usize, usize, f64, [bool; G_IN])> = Vec::new();
+    let mut first: Vec<Lane<G_IN>> = Vec::new();
     let mut entries = 0;
     for ci in 0..f.n_ctx as usize {
-        let full: u8 = f
-            .ctx_bits
-            .iter()
-            .enumerate()
-            .filter(|(k, _)| ci & (1 << k) != 0)
-            .fold(0, |a, (_, &b)| a | 1 << b);
+        let full = context_bits(f, ci);
         let (se, sw, e) = (
             full & CTX_SUP_SE != 0,
             full & CTX_SUP_SW != 0,
@@ -696,22 +584,22 @@ fn check_gravity(n: &Net, outputs: &[usize], p: [f64; 3]) -> (usize, usize, f64)
                 planes[G_L] = b(5);
                 planes[G_Q] = b(6);
                 planes[G_F] = b(7);
-                first.push((ci, x, w, planes));
+                first.push(Lane {
+                    entry: ci * NODE_INPUTS + x,
+                    weight: w,
+                    planes,
+                });
             }
         }
     }
     // Stage 2: the movers after the movers pass (the outputs with no particle chosen), then
     // the release's choices.
-    let mut lanes: Vec<(usize, usize, f64, [bool; G_IN])> = Vec::new();
+    let mut lanes: Vec<Lane<G_IN>> = Vec::new();
     for chunk in first.chunks(64) {
-        let mut words = [0u64; G_IN];
+        let v = eval_lanes(n, chunk);
         for (l, lane) in chunk.iter().enumerate() {
-            for (k, &bit) in lane.3.iter().enumerate() {
-                words[k] |= (bit as u64) << l;
-            }
-        }
-        let v = n.eval(&words);
-        for (l, &(ci, x, w, planes)) in chunk.iter().enumerate() {
+            let (w, planes) = (lane.weight, lane.planes);
+            let x = lane.entry % NODE_INPUTS;
             let moved = (0..6).fold(0u8, |a, d| a | (((v[outputs[d]] >> l) & 1) as u8) << d);
             let st = NodeState::from_index(x);
             let (se, sw, e) = (planes[G_SE], planes[G_SW], planes[G_E]);
@@ -763,59 +651,126 @@ fn check_gravity(n: &Net, outputs: &[usize], p: [f64; 3]) -> (usize, usize, f64)
                     pl[G_D] = *d == 4;
                     pl[G_X + k] = true;
                 }
-                lanes.push((ci, x, w / choices.len() as f64, pl));
+                lanes.push(Lane {
+                    entry: lane.entry,
+                    weight: w / choices.len() as f64,
+                    planes: pl,
+                });
             }
         }
     }
-    let mut got: HashMap<(usize, usize), HashMap<u32, f64>> = HashMap::new();
-    for chunk in lanes.chunks(64) {
-        let mut words = [0u64; G_IN];
-        for (l, lane) in chunk.iter().enumerate() {
-            for (k, &bit) in lane.3.iter().enumerate() {
-                words[k] |= (bit as u64) << l;
-            }
+    compare(n, outputs, &lanes, f, ts, p, entries, node_code)
+}
+
+/// Input planes of the structural bond netlist: X side (mover heading along the bond, rest),
+/// Y side (mover, rest, solid), whether each end is bulk, and the decisions.
+const B_XM: usize = 0;
+const B_XR: usize = 1;
+const B_YM: usize = 2;
+const B_YR: usize = 3;
+const B_YW: usize = 4;
+const B_BX: usize = 5;
+const B_BY: usize = 6;
+const B_EL: usize = 7; // an elastic impact [U < p_k] (head-on, exchange)
+const B_SO: usize = 8; // a set-off at a bulk contact [U < p_k p_g]
+const B_IN: usize = 9;
+
+/// The bond family written from rules/bond.rules: a lone mover streams; two movers pass with
+/// p_k, else both stop; a mover meeting a rest particle stops, and sets it off (into its
+/// node) with p_k p_g if that node is bulk (fluidizing it), with p_k if it is not; a mover
+/// against the wall stops. Outputs: X arriving, X rest, Y arriving, Y rest, Y wall, fluidize
+/// X, fluidize Y.
+fn structural_bond(n: &mut Net) -> Vec<usize> {
+    let i: Vec<usize> = (0..B_IN).map(|k| n.add(Gate::Input(k))).collect();
+    let (xm, xr, ym, yr, yw) = (i[B_XM], i[B_XR], i[B_YM], i[B_YR], i[B_YW]);
+    let (bx, by, el, so) = (i[B_BX], i[B_BY], i[B_EL], i[B_SO]);
+    let x_busy = n.or(xm, xr);
+    let y_rest_or_wall = n.or(yr, yw);
+    let y_busy = n.or(ym, y_rest_or_wall);
+    let head_on = n.and(xm, ym);
+    let bounce = n.and(head_on, el);
+    let both_stop = n.and_not(head_on, el);
+    // A mover meets the other end's rest particle; the chance it sets it off depends on
+    // whether that end is bulk.
+    let mut set_off = |bulk: usize| {
+        let a = n.and(bulk, so);
+        let b = n.and_not(el, bulk);
+        n.or(a, b)
+    };
+    let (set_y, set_x) = (set_off(by), set_off(bx));
+    let x_hits = n.and(xm, yr);
+    let y_hits = n.and(ym, xr);
+    let to_y = n.and(x_hits, set_y);
+    let to_x = n.and(y_hits, set_x);
+    let stream_x = n.and_not(ym, x_busy); // Y's mover streams into X
+    let stream_y = n.and_not(xm, y_busy);
+    let x_a = n.or_all(&[stream_x, bounce, to_x]);
+    let y_a = n.or_all(&[stream_y, bounce, to_y]);
+    let x_keeps = n.and_not(xr, to_x);
+    let x_stops = n.and(xm, y_rest_or_wall); // against a rest particle or the wall
+    let x_r = n.or_all(&[x_keeps, x_stops, both_stop]);
+    let y_keeps = n.and_not(yr, to_y);
+    let y_r = n.or_all(&[y_keeps, y_hits, both_stop]);
+    let f_x = n.and(to_x, bx);
+    let f_y = n.and(to_y, by);
+    vec![x_a, x_r, y_a, y_r, yw, f_x, f_y]
+}
+
+/// The bond's check: on every bond input, the two decisions independent, [U < p_k] and
+/// [U < p_k p_g].
+fn check_bond(n: &Net, outputs: &[usize], p: [f64; 3]) -> Check {
+    let ts = gmlg::engine::builtin::tables();
+    let f = &ts.bond;
+    let (p_el, p_so) = (p[0], p[0] * p[2]);
+    let mut lanes = Vec::new();
+    let mut entries = 0;
+    for idx in 0..BOND_INPUTS {
+        if f.entries[idx] == INVALID {
+            continue;
         }
-        let v = n.eval(&words);
-        for (l, lane) in chunk.iter().enumerate() {
-            let bit = |o: usize| (v[outputs[o]] >> l) & 1 != 0;
-            let node = (0..7).fold(0u32, |a, i| a | (bit(i) as u32) << i);
-            let hb = (0..6).fold(0u32, |a, i| a | (bit(7 + i) as u32) << i);
-            *got.entry((lane.0, lane.1))
-                .or_default()
-                .entry(node | hb << 8)
-                .or_default() += lane.2;
+        entries += 1;
+        let (x, y, kx, ky) = bond_from_index(idx);
+        for bits in 0..4u32 {
+            let (el, so) = (bits & 1 != 0, bits & 2 != 0);
+            let w = if el { p_el } else { 1.0 - p_el } * if so { p_so } else { 1.0 - p_so };
+            let mut planes = [false; B_IN];
+            planes[B_XM] = x == SIDE_M;
+            planes[B_XR] = x == SIDE_R;
+            planes[B_YM] = y == SIDE_M;
+            planes[B_YR] = y == SIDE_R;
+            planes[B_YW] = y == SIDE_W;
+            planes[B_BX] = BULK_KINDS & (1 << kx) != 0;
+            planes[B_BY] = BULK_KINDS & (1 << ky) != 0;
+            planes[B_EL] = el;
+            planes[B_SO] = so;
+            lanes.push(Lane {
+                entry: idx,
+                weight: w,
+                planes,
+            });
         }
     }
-    let mut worst: f64 = 0.0;
-    let mut shown = 0;
-    for ((ci, x), dist) in &got {
-        let e = f.entries[ci * NODE_INPUTS + x];
-        let mut want: HashMap<u32, f64> = HashMap::new();
-        for (expr, outs) in f.branches(e) {
-            let q = if e & DET != 0 {
-                1.0
-            } else {
-                ts.exprs[expr as usize].eval(p)
-            };
-            for o in &outs {
-                *want.entry(*o).or_default() += q / outs.len() as f64;
-            }
+    compare(n, outputs, &lanes, f, ts, p, entries, bond_code)
+}
+
+/// The bond outcome code from the netlist's outputs (X arriving, X rest, Y arriving, Y rest,
+/// Y wall, fluidize X, fluidize Y).
+fn bond_code(bit: &dyn Fn(usize) -> bool, _outputs: usize) -> u32 {
+    let side = |a: bool, r: bool, w: bool| -> u8 {
+        if w {
+            SIDE_W
+        } else if a {
+            SIDE_M
+        } else if r {
+            SIDE_R
+        } else {
+            0
         }
-        let mut bad = 0.0f64;
-        for code in want.keys().chain(dist.keys()) {
-            let d = (want.get(code).unwrap_or(&0.0) - dist.get(code).unwrap_or(&0.0)).abs();
-            bad = bad.max(d);
-        }
-        if bad > 1e-9 && shown < 5 {
-            shown += 1;
-            eprintln!(
-                "  ctx {ci} input {}: table {:?} netlist {:?}",
-                NodeState::from_index(*x).notation(),
-                want,
-                dist
-            );
-        }
-        worst = worst.max(bad);
-    }
-    (entries, lanes.len(), worst)
+    };
+    bond_out(
+        side(bit(0), bit(1), false),
+        side(bit(2), bit(3), bit(4)),
+        bit(5),
+        bit(6),
+    )
 }
