@@ -22,7 +22,7 @@ use gmlg::ruleset::circuit::{CarePoint, Circuit};
 use gmlg::ruleset::expand::principles::place;
 use gmlg::ruleset::lattice::{
     BOND_INPUTS, BULK_KINDS, CENTRE, CTX_SUP_SE, CTX_SUP_SW, NODE_INPUTS, NodeState, OUT_FLUIDIZE,
-    SIDE_M, SIDE_R, SIDE_W, bond_from_index, bond_out, opp,
+    SIDE_M, SIDE_R, SIDE_W, bond_from_index, bond_out, momentum_of, opp,
 };
 use gmlg::ruleset::tables::{DET, FamilyTable, INVALID, TableSet};
 use std::collections::HashMap;
@@ -86,6 +86,13 @@ fn main() {
         &[[0.5, 0.2, 0.15], [0.5, 0.5, 0.15], [0.5, 0.9, 0.6]],
     );
     measure(
+        "collision, `derive elastic` alone (maximum mixing by momentum class, the exchange when every set is blocked): 64 sites, given a 1/2 plane and the exchange's centre-choice planes",
+        "elastic-only collision",
+        structural_elastic,
+        check_elastic,
+        &[[0.5, 0.5, 0.15]],
+    );
+    measure(
         "bond (its nine cases): 64 bonds, given the decision planes",
         "bond",
         structural_bond,
@@ -140,6 +147,7 @@ enum Gate {
     /// a and not b
     AndNot(usize, usize),
     Xor(usize, usize),
+    Not(usize),
 }
 
 impl Net {
@@ -185,6 +193,17 @@ impl Net {
         }
         acc
     }
+    fn not(&mut self, a: usize) -> usize {
+        self.add(Gate::Not(a))
+    }
+    /// The and of several gates, in order.
+    fn and_all(&mut self, xs: &[usize]) -> usize {
+        let mut acc = xs[0];
+        for &x in &xs[1..] {
+            acc = self.and(acc, x);
+        }
+        acc
+    }
     fn xor(&mut self, a: usize, b: usize) -> usize {
         self.add(Gate::Xor(a.min(b), a.max(b)))
     }
@@ -196,10 +215,12 @@ impl Net {
             if std::mem::replace(&mut live[i], true) {
                 continue;
             }
-            if let Gate::And(a, b) | Gate::Or(a, b) | Gate::AndNot(a, b) | Gate::Xor(a, b) =
-                self.gates[i]
-            {
-                stack.extend([a, b]);
+            match self.gates[i] {
+                Gate::And(a, b) | Gate::Or(a, b) | Gate::AndNot(a, b) | Gate::Xor(a, b) => {
+                    stack.extend([a, b])
+                }
+                Gate::Not(a) => stack.push(a),
+                _ => {}
             }
         }
         (0..self.gates.len())
@@ -216,6 +237,7 @@ impl Net {
                 Gate::Or(a, b) => v[a] | v[b],
                 Gate::AndNot(a, b) => v[a] & !v[b],
                 Gate::Xor(a, b) => v[a] ^ v[b],
+                Gate::Not(a) => !v[a],
             };
         }
         v
@@ -268,7 +290,7 @@ fn node_code(bit: &dyn Fn(usize) -> bool, outputs: usize) -> u32 {
 
 /// The netlist's distribution of outcome codes per table entry (from every lane, weighted)
 /// against the table's at `p` (each branch's probability shared equally by its outcomes);
-/// the first few disagreements go to stderr.
+/// every entry of `checked` is compared; the first few disagreements go to stderr.
 #[allow(clippy::too_many_arguments)]
 fn compare<const N: usize>(
     n: &Net,
@@ -277,7 +299,7 @@ fn compare<const N: usize>(
     f: &FamilyTable,
     ts: &TableSet,
     p: [f64; 3],
-    entries: usize,
+    checked: &[usize],
     code: fn(&dyn Fn(usize) -> bool, usize) -> u32,
 ) -> Check {
     let mut got: HashMap<usize, HashMap<u32, f64>> = HashMap::new();
@@ -293,7 +315,10 @@ fn compare<const N: usize>(
     }
     let mut worst: f64 = 0.0;
     let mut shown = 0;
-    for (&entry, dist) in &got {
+    let none = HashMap::new();
+    for &entry in checked {
+        // An entry no lane reached has an empty distribution: it fails against the table.
+        let dist = got.get(&entry).unwrap_or(&none);
         let e = f.entries[entry];
         let mut want: HashMap<u32, f64> = HashMap::new();
         for (expr, outs) in f.branches(e) {
@@ -317,7 +342,7 @@ fn compare<const N: usize>(
         worst = worst.max(bad);
     }
     Check {
-        entries,
+        entries: checked.len(),
         lanes: lanes.len(),
         worst,
     }
@@ -379,14 +404,14 @@ fn check_friction(n: &Net, outputs: &[usize], p: [f64; 3]) -> Check {
     let ts = gmlg::engine::builtin::tables();
     let f = &ts.friction;
     let mut lanes = Vec::new();
-    let mut entries = 0;
+    let mut checked = Vec::new();
     for ci in 0..f.n_ctx as usize {
         let full = context_bits(f, ci);
         for x in 0..NODE_INPUTS {
             if f.entries[ci * NODE_INPUTS + x] == INVALID {
                 continue;
             }
-            entries += 1;
+            checked.push(ci * NODE_INPUTS + x);
             let st = NodeState::from_index(x);
             let mv = st.movers();
             for stops in (0..64u8).filter(|s| s & !mv == 0) {
@@ -420,7 +445,7 @@ fn check_friction(n: &Net, outputs: &[usize], p: [f64; 3]) -> Check {
             }
         }
     }
-    compare(n, outputs, &lanes, f, ts, p, entries, node_code)
+    compare(n, outputs, &lanes, f, ts, p, &checked, node_code)
 }
 
 /// Input planes of the structural gravity netlist.
@@ -546,7 +571,7 @@ fn check_gravity(n: &Net, outputs: &[usize], p: [f64; 3]) -> Check {
     // Stage 1: every input, context and decision vector (5 turns, land, scatter side,
     // release), weighted, with no particle chosen.
     let mut first: Vec<Lane<G_IN>> = Vec::new();
-    let mut entries = 0;
+    let mut checked = Vec::new();
     for ci in 0..f.n_ctx as usize {
         let full = context_bits(f, ci);
         let (se, sw, e) = (
@@ -558,7 +583,7 @@ fn check_gravity(n: &Net, outputs: &[usize], p: [f64; 3]) -> Check {
             if f.entries[ci * NODE_INPUTS + x] == INVALID {
                 continue;
             }
-            entries += 1;
+            checked.push(ci * NODE_INPUTS + x);
             let st = NodeState::from_index(x);
             for bits in 0..256u32 {
                 let b = |k: u32| bits & (1 << k) != 0;
@@ -659,7 +684,7 @@ fn check_gravity(n: &Net, outputs: &[usize], p: [f64; 3]) -> Check {
             }
         }
     }
-    compare(n, outputs, &lanes, f, ts, p, entries, node_code)
+    compare(n, outputs, &lanes, f, ts, p, &checked, node_code)
 }
 
 /// Input planes of the structural bond netlist: X side (mover heading along the bond, rest),
@@ -723,12 +748,12 @@ fn check_bond(n: &Net, outputs: &[usize], p: [f64; 3]) -> Check {
     let f = &ts.bond;
     let (p_el, p_so) = (p[0], p[0] * p[2]);
     let mut lanes = Vec::new();
-    let mut entries = 0;
+    let mut checked = Vec::new();
     for idx in 0..BOND_INPUTS {
         if f.entries[idx] == INVALID {
             continue;
         }
-        entries += 1;
+        checked.push(idx);
         let (x, y, kx, ky) = bond_from_index(idx);
         for bits in 0..4u32 {
             let (el, so) = (bits & 1 != 0, bits & 2 != 0);
@@ -750,7 +775,7 @@ fn check_bond(n: &Net, outputs: &[usize], p: [f64; 3]) -> Check {
             });
         }
     }
-    compare(n, outputs, &lanes, f, ts, p, entries, bond_code)
+    compare(n, outputs, &lanes, f, ts, p, &checked, bond_code)
 }
 
 /// The bond outcome code from the netlist's outputs (X arriving, X rest, Y arriving, Y rest,
@@ -773,4 +798,210 @@ fn bond_code(bit: &dyn Fn(usize) -> bool, _outputs: usize) -> u32 {
         bit(5),
         bit(6),
     )
+}
+
+/// Input planes of the elastic collision netlist.
+const E_M: usize = 0; // 6 movers
+const E_O: usize = 6; // the centre
+const E_R: usize = 7; // 6 half-bond rests
+const E_H: usize = 13; // the second of two admissible mover sets (1/2)
+const E_C: usize = 14; // 6, one-hot: the blocked mover that takes the free centre (exchange)
+const E_IN: usize = 20;
+
+/// The mover sets with two or more members of equal count and momentum (each set in one
+/// class), from `momentum_of`: the structure maximum mixing works on.
+fn mixing_classes() -> Vec<Vec<u8>> {
+    let mut classes: Vec<Vec<u8>> = Vec::new();
+    for x in 0..64u8 {
+        let key = (x.count_ones(), momentum_of(x));
+        match classes
+            .iter_mut()
+            .find(|c| (c[0].count_ones(), momentum_of(c[0])) == key)
+        {
+            Some(c) => c.push(x),
+            None => classes.push(vec![x]),
+        }
+    }
+    classes.retain(|c| c.len() >= 2);
+    assert!(
+        classes.iter().all(|c| c.len() <= 3),
+        "a class of more than three sets"
+    );
+    classes
+}
+
+/// `derive elastic` (MODEL.md §5.1) from its structure: an input in a class of two or three
+/// mover sets goes to another set of its class whose departure half-bonds are free (the
+/// second of two by the 1/2 plane), keeps its own set when no other is free and its own is,
+/// and otherwise — or, outside every class, when a mover's way out is blocked — exchanges:
+/// each blocked mover launches the rest particle in its way and rests by the placement rule
+/// (the chosen one in the free centre, the others on the half-bond they arrived through).
+/// Outputs: 6 movers, the centre, 6 half-bonds.
+fn structural_elastic(n: &mut Net) -> Vec<usize> {
+    let i: Vec<usize> = (0..E_IN).map(|k| n.add(Gate::Input(k))).collect();
+    let (m, o, r, h) = (&i[E_M..E_M + 6], i[E_O], &i[E_R..E_R + 6], i[E_H]);
+    let c = &i[E_C..E_C + 6];
+    // Per axis (d, d + 3): neither, the first, the second, both.
+    let mut axis = Vec::new();
+    for k in 0..3 {
+        let (a, b) = (m[k], m[k + 3]);
+        let any = n.or(a, b);
+        axis.push([n.not(any), n.and_not(a, b), n.and_not(b, a), n.and(a, b)]);
+    }
+    let is_set = |n: &mut Net, x: u8| {
+        let terms: Vec<usize> = (0..3)
+            .map(|k| axis[k][((x >> k) & 1 | ((x >> (k + 3)) & 1) << 1) as usize])
+            .collect();
+        n.and_all(&terms)
+    };
+    let free = |n: &mut Net, x: u8| {
+        let blocks: Vec<usize> = (0..6).filter(|d| x & (1 << d) != 0).map(|d| r[d]).collect();
+        let blocked = n.or_all(&blocks);
+        n.not(blocked)
+    };
+    let zero = n.zero();
+    let mut sel = [zero; 64];
+    let (mut keep, mut exch, mut classed) = (zero, zero, zero);
+    for class in mixing_classes() {
+        let fr: Vec<usize> = class.iter().map(|&x| free(n, x)).collect();
+        for (yi, &y) in class.iter().enumerate() {
+            let is_y = is_set(n, y);
+            classed = n.or(classed, is_y);
+            let others: Vec<usize> = (0..class.len()).filter(|&k| k != yi).collect();
+            let any_other = {
+                let fo: Vec<usize> = others.iter().map(|&k| fr[k]).collect();
+                n.or_all(&fo)
+            };
+            match others[..] {
+                [z] => {
+                    let t = n.and(is_y, fr[z]);
+                    sel[class[z] as usize] = n.or(sel[class[z] as usize], t);
+                }
+                [z1, z2] => {
+                    let both = n.and(fr[z1], fr[z2]);
+                    let only1 = n.and_not(fr[z1], fr[z2]);
+                    let only2 = n.and_not(fr[z2], fr[z1]);
+                    let pick1 = n.and_not(both, h);
+                    let pick2 = n.and(both, h);
+                    let g1 = n.or(only1, pick1);
+                    let g2 = n.or(only2, pick2);
+                    let t1 = n.and(is_y, g1);
+                    let t2 = n.and(is_y, g2);
+                    sel[class[z1] as usize] = n.or(sel[class[z1] as usize], t1);
+                    sel[class[z2] as usize] = n.or(sel[class[z2] as usize], t2);
+                }
+                _ => unreachable!("classes have two or three sets"),
+            }
+            let stuck = n.and_not(is_y, any_other);
+            let stays = n.and(stuck, fr[yi]);
+            let out = n.and_not(stuck, fr[yi]);
+            keep = n.or(keep, stays);
+            exch = n.or(exch, out);
+        }
+    }
+    // Outside every class: keep the movers when their ways out are free, else exchange.
+    let blocked: Vec<usize> = (0..6).map(|d| n.and(m[d], r[d])).collect();
+    let any_blocked = n.or_all(&blocked);
+    let lone_class = n.not(classed);
+    let single_keep = n.and_not(lone_class, any_blocked);
+    let single_exch = n.and(lone_class, any_blocked);
+    keep = n.or(keep, single_keep);
+    exch = n.or(exch, single_exch);
+    let same = n.or(keep, exch); // both leave the movers as they are
+    let mut out = Vec::new();
+    for (d, &md) in m.iter().enumerate() {
+        let mut t = n.and(same, md);
+        for x in (0..64u8).filter(|x| x & (1 << d) != 0) {
+            t = n.or(t, sel[x as usize]);
+        }
+        out.push(t);
+    }
+    // The exchange's rest particles.
+    let launched: Vec<usize> = blocked.iter().map(|&b| n.and(exch, b)).collect();
+    let to_centre: Vec<usize> = (0..6)
+        .map(|d| {
+            let t = n.and(launched[d], c[d]);
+            n.and_not(t, o)
+        })
+        .collect();
+    let mut centre = o;
+    for &t in &to_centre {
+        centre = n.or(centre, t);
+    }
+    out.push(centre);
+    for (k, &rk) in r.iter().enumerate() {
+        let a = opp(k); // a stopper of direction a arrived through half-bond k
+        let stays = n.and_not(rk, launched[k]);
+        let rests = n.and_not(launched[a], to_centre[a]);
+        out.push(n.or(stays, rests));
+    }
+    out
+}
+
+/// The elastic collision's check, against the table of collision.rules reduced to `default 1
+/// -> derive elastic` (compiled here with the other four built-in rule files): on every
+/// input, the 1/2 plane either way and the exchange's centre choice uniform over the blocked
+/// movers whose placement leaves a valid state (the expander's `exchange` keeps only those;
+/// decided here from the input, not from the netlist's outputs).
+fn check_elastic(n: &Net, outputs: &[usize], p: [f64; 3]) -> Check {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("rules");
+    let mut sources: Vec<(String, Vec<u8>)> = gmlg::ruleset::RULE_FILES
+        .iter()
+        .map(|f| {
+            let path = dir.join(f);
+            (
+                path.display().to_string(),
+                std::fs::read(&path).expect("rule file"),
+            )
+        })
+        .collect();
+    sources[0].1 = b"family collision\nsymmetry D6\ninvariants mass momentum energy\ndefault\n  1 -> derive elastic\n".to_vec();
+    let compiled = gmlg::ruleset::compile(&sources).expect("the elastic-only rules compile");
+    let ts = &compiled.tables;
+    let f = &ts.collision;
+    let mut lanes = Vec::new();
+    let mut checked = Vec::new();
+    for x in 0..NODE_INPUTS {
+        if f.entries[x] == INVALID {
+            continue;
+        }
+        checked.push(x);
+        let st = NodeState::from_index(x);
+        let blocked = st.movers() & st.hb;
+        for hv in [false, true] {
+            let choices: Vec<u8> = if blocked != 0 && !st.centre() {
+                (0..6)
+                    .filter(|d| blocked & (1 << d) != 0)
+                    .map(|d| 1 << d)
+                    .collect()
+            } else {
+                vec![0]
+            };
+            // The exchange's placement is valid when no blocked mover other than the one in
+            // the centre rests on the half-bond another mover leaves through.
+            let valid = |c: u8| {
+                (0..6).all(|e| {
+                    blocked & (1 << e) == 0 || c & (1 << e) != 0 || st.node & (1 << opp(e)) == 0
+                })
+            };
+            let good: Vec<u8> = choices.iter().copied().filter(|&c| valid(c)).collect();
+            let choices = if good.is_empty() { choices } else { good };
+            for &c in &choices {
+                let mut planes = [false; E_IN];
+                for d in 0..6 {
+                    planes[E_M + d] = st.node & (1 << d) != 0;
+                    planes[E_R + d] = st.hb & (1 << d) != 0;
+                    planes[E_C + d] = c & (1 << d) != 0;
+                }
+                planes[E_O] = st.centre();
+                planes[E_H] = hv;
+                lanes.push(Lane {
+                    entry: x,
+                    weight: 0.5 / choices.len() as f64,
+                    planes,
+                });
+            }
+        }
+    }
+    compare(n, outputs, &lanes, f, ts, p, &checked, node_code)
 }
