@@ -10,7 +10,7 @@
 //!    a care point); the outcome number picks among the placements of the stopped movers
 //!    (`principles::place`, equally likely). Movers that keep going fluidize the node. This is
 //!    the each-rule alone (rules/friction.rules without its perch cases).
-//! 2. Friction, gravity and the bond written as multi-level logic from the rules' structure: netlists of
+//! 2. Friction, gravity, the bond and collision's `derive elastic` written as multi-level logic from the rules' structure: netlists of
 //!    and / or / and-not / xor gates over bit planes, per mover direction as the rule files
 //!    are, each checked exhaustively against the built-in table — on every input and context,
 //!    the distribution of outcomes over the decision planes (Bernoulli [U < p], scheme 3) and
