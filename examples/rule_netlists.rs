@@ -10,9 +10,11 @@
 //!    a care point); the outcome number picks among the placements of the stopped movers
 //!    (`principles::place`, equally likely). Movers that keep going fluidize the node. This is
 //!    the each-rule alone (rules/friction.rules without its perch cases).
-//! 2. Friction, gravity, the bond and collision's `derive elastic` written as multi-level logic from the rules' structure: netlists of
-//!    and / or / and-not / xor gates over bit planes, per mover direction as the rule files
-//!    are, each checked exhaustively against the built-in table — on every input and context,
+//! 2. Friction, gravity, the bond and collision's `derive elastic` written as multi-level logic
+//!    from the rules' structure: netlists of and / or / and-not / xor / not gates over bit
+//!    planes, per mover direction as the rule files are, each checked exhaustively against the
+//!    table (the built-in one; for the elastic half, the built-in files with collision.rules
+//!    reduced to `derive elastic`) — on every input and context,
 //!    the distribution of outcomes over the decision planes (Bernoulli [U < p], scheme 3) and
 //!    the choice planes (a one-hot pick, uniform over what the rule's alternatives allow)
 //!    equals the table's, at three parameter sets. The choice planes are inputs here: drawing
@@ -268,6 +270,19 @@ fn context_bits(f: &FamilyTable, ci: usize) -> u8 {
         .fold(0, |a, (_, &b)| a | 1 << b)
 }
 
+/// The placement's centre choices for the movers `stoppers` (one-hot, one per stopper) when
+/// the centre is free and some mover stops; else the single empty choice.
+fn centre_choices(stoppers: u8, centre: bool) -> Vec<u8> {
+    if stoppers != 0 && !centre {
+        (0..6)
+            .filter(|d| stoppers & (1 << d) != 0)
+            .map(|d| 1 << d)
+            .collect()
+    } else {
+        vec![0]
+    }
+}
+
 /// The netlist's gate values for up to 64 lanes, lane l in bit l.
 fn eval_lanes<const N: usize>(n: &Net, chunk: &[Lane<N>]) -> Vec<u64> {
     let mut words = [0u64; N];
@@ -417,14 +432,7 @@ fn check_friction(n: &Net, outputs: &[usize], p: [f64; 3]) -> Check {
             for stops in (0..64u8).filter(|s| s & !mv == 0) {
                 let k = stops.count_ones() as i32;
                 let w = p[1].powi(k) * (1.0 - p[1]).powi(mv.count_ones() as i32 - k);
-                let choices: Vec<u8> = if stops != 0 && !st.centre() {
-                    (0..6)
-                        .filter(|d| stops & (1 << d) != 0)
-                        .map(|d| 1 << d)
-                        .collect()
-                } else {
-                    vec![0]
-                };
+                let choices = centre_choices(stops, st.centre());
                 for &c in &choices {
                     let mut planes = [false; N_IN];
                     for d in 0..6 {
@@ -969,14 +977,7 @@ fn check_elastic(n: &Net, outputs: &[usize], p: [f64; 3]) -> Check {
         let st = NodeState::from_index(x);
         let blocked = st.movers() & st.hb;
         for hv in [false, true] {
-            let choices: Vec<u8> = if blocked != 0 && !st.centre() {
-                (0..6)
-                    .filter(|d| blocked & (1 << d) != 0)
-                    .map(|d| 1 << d)
-                    .collect()
-            } else {
-                vec![0]
-            };
+            let choices = centre_choices(blocked, st.centre());
             // The exchange's placement is valid when no blocked mover other than the one in
             // the centre rests on the half-bond another mover leaves through.
             let valid = |c: u8| {
