@@ -23,6 +23,7 @@
 //! ```
 
 use gmlg::StepStats;
+use gmlg::analysis::stats::linear_fit;
 use gmlg::engine::rules::{Params, Rules};
 use gmlg::engine::world::World;
 use gmlg::experiments::pile::{DROP_COLUMN, Pile, PileConfig, free_flight};
@@ -239,7 +240,7 @@ fn main() {
     );
     // Least-squares slopes over the octaves S = 1-2 ... 255-510 holding at least 3 avalanches:
     // tau_S of the density, z of the median T against the octave's centre sqrt(lo * hi).
-    let mut fit = Vec::new();
+    let (mut x, mut y_density, mut y_t) = (Vec::new(), Vec::new(), Vec::new());
     for (o, (c, ts, sp, tm)) in by_size.iter_mut().enumerate() {
         if *c > 0 {
             ts.sort_unstable();
@@ -250,42 +251,36 @@ fn main() {
                 .iter()
                 .map(|&x| format!("{:.2}", x as f64 / tot))
                 .collect();
+            let (lo, hi) = ((1u64 << o) - 1, (2u64 << o) - 2);
+            let density = *c as f64 / grains as f64 / (1u64 << o) as f64;
+            let median_t = ts[ts.len() / 2];
             println!(
                 "  S {:5}-{:<5} {:6}  {:.3e}  {:6}  {:6}  {:.2}  cols {:6.1}  deepest {:5.1}  {}",
-                (1u64 << o) - 1,
-                (2u64 << o) - 2,
+                lo,
+                hi,
                 c,
-                *c as f64 / grains as f64 / (1u64 << o) as f64,
-                ts[ts.len() / 2],
+                density,
+                median_t,
                 tm[tm.len() / 2],
                 *sp as f64 / *c as f64,
                 cols as f64 / *c as f64,
                 deepest as f64 / *c as f64,
                 shares.join(" / ")
             );
-            let (lo, hi) = ((1u64 << o) - 1, (2u64 << o) - 2);
             if (1..=8).contains(&o) && *c >= 3 {
-                let density = *c as f64 / grains as f64 / (1u64 << o) as f64;
-                let centre = ((lo * hi) as f64).sqrt().ln();
-                fit.push((centre, density.ln(), (ts[ts.len() / 2] as f64).ln()));
+                x.push(((lo * hi) as f64).sqrt().ln());
+                y_density.push(density.ln());
+                y_t.push((median_t as f64).ln());
             }
         }
     }
-    if fit.len() >= 3 {
-        let slope = |y: fn(&(f64, f64, f64)) -> f64| {
-            let n = fit.len() as f64;
-            let (mx, my) = (
-                fit.iter().map(|f| f.0).sum::<f64>() / n,
-                fit.iter().map(y).sum::<f64>() / n,
-            );
-            let sxy: f64 = fit.iter().map(|f| (f.0 - mx) * (y(f) - my)).sum();
-            let sxx: f64 = fit.iter().map(|f| (f.0 - mx).powi(2)).sum();
-            sxy / sxx
-        };
-        let (tau, z) = (-slope(|f| f.1), slope(|f| f.2));
+    if x.len() >= 3
+        && let (Some(d), Some(t)) = (linear_fit(&x, &y_density), linear_fit(&x, &y_t))
+    {
+        let (tau, z) = (-d.1, t.1);
         println!(
             "least squares over {} octaves of S (1-2 ... 255-510, >= 3 avalanches each): p(S) ~ S^-{tau:.2}, median T ~ S^{z:.2}, so y = 1 + (tau_S - 1) / z = {:.2}",
-            fit.len(),
+            x.len(),
             1.0 + (tau - 1.0) / z
         );
     }

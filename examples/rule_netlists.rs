@@ -26,7 +26,7 @@ use gmlg::ruleset::lattice::{
     BOND_INPUTS, BULK_KINDS, CENTRE, CTX_SUP_SE, CTX_SUP_SW, NODE_INPUTS, NodeState, OUT_FLUIDIZE,
     SIDE_M, SIDE_R, SIDE_W, bond_from_index, bond_out, momentum_of, opp,
 };
-use gmlg::ruleset::tables::{DET, FamilyTable, INVALID, TableSet};
+use gmlg::ruleset::tables::{DET, FamilyTable, INVALID, TableSet, context_value};
 use std::collections::HashMap;
 
 fn main() {
@@ -261,15 +261,6 @@ struct Check {
     worst: f64,
 }
 
-/// The full context value (bits of `lattice::CTX_NAMES`) of a node family's context index.
-fn context_bits(f: &FamilyTable, ci: usize) -> u8 {
-    f.ctx_bits
-        .iter()
-        .enumerate()
-        .filter(|(k, _)| ci & (1 << k) != 0)
-        .fold(0, |a, (_, &b)| a | 1 << b)
-}
-
 /// The placement's centre choices for the movers `stoppers` (one-hot, one per stopper) when
 /// the centre is free and some mover stops; else the single empty choice.
 fn centre_choices(stoppers: u8, centre: bool) -> Vec<u8> {
@@ -421,7 +412,7 @@ fn check_friction(n: &Net, outputs: &[usize], p: [f64; 3]) -> Check {
     let mut lanes = Vec::new();
     let mut checked = Vec::new();
     for ci in 0..f.n_ctx as usize {
-        let full = context_bits(f, ci);
+        let full = context_value(&f.ctx_bits, ci);
         for x in 0..NODE_INPUTS {
             if f.entries[ci * NODE_INPUTS + x] == INVALID {
                 continue;
@@ -581,7 +572,7 @@ fn check_gravity(n: &Net, outputs: &[usize], p: [f64; 3]) -> Check {
     let mut first: Vec<Lane<G_IN>> = Vec::new();
     let mut checked = Vec::new();
     for ci in 0..f.n_ctx as usize {
-        let full = context_bits(f, ci);
+        let full = context_value(&f.ctx_bits, ci);
         let (se, sw, e) = (
             full & CTX_SUP_SE != 0,
             full & CTX_SUP_SW != 0,

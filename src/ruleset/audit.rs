@@ -2,11 +2,11 @@
 //! two rule sets, and the audit of declared cases against the model's principles. They read
 //! a `Compiled` rule set only (`gmlg rules` prints what they give).
 
-use super::expand::context_value;
 use super::expand::describe::{describe_context, describe_outcome};
 use super::expand::principles::{derive_elastic, derive_inelastic, place};
 use super::lattice::*;
 use super::poly::{Poly, Rat};
+use super::tables::context_value;
 use super::{Compiled, FamilyKind};
 
 /// Draw a node as an ASCII hexagon: movers as arrows on their direction, rest particles on

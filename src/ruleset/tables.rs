@@ -79,6 +79,18 @@ impl FamilyTable {
     }
 }
 
+/// The full context value of context index `ci` of a node family reading `ctx_bits`
+/// (the inverse of `FamilyTable::ctx_index`).
+pub fn context_value(ctx_bits: &[u8], ci: usize) -> u8 {
+    let mut ctx = 0u8;
+    for (k, b) in ctx_bits.iter().enumerate() {
+        if ci & (1 << k) != 0 {
+            ctx |= 1 << b;
+        }
+    }
+    ctx
+}
+
 /// Every table a run needs, with the expressions their branches refer to.
 #[derive(Clone, Debug, PartialEq, Eq, Default)]
 pub struct TableSet {

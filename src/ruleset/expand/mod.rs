@@ -20,7 +20,7 @@ pub use encode::{Encoder, branches};
 use super::lattice::*;
 use super::parse::{FamilyKind, Inv, Loc, Outcome, Pattern, RuleError, RuleFile};
 use super::poly::{Poly, Rat};
-use super::tables::{FamilyTable, INVALID};
+use super::tables::{FamilyTable, INVALID, context_value};
 use passes::{PassX, pass_dist, prepare_pass};
 use std::collections::BTreeMap;
 
@@ -124,18 +124,6 @@ fn input_valid(kind: FamilyKind, s: NodeState) -> bool {
         FamilyKind::Gravity => s.valid_departing(),
         _ => s.valid_arrived(),
     }
-}
-
-/// The full context value of context index `ci` of a node family reading `ctx_bits`
-/// (the inverse of `FamilyTable::ctx_index`).
-pub(crate) fn context_value(ctx_bits: &[u8], ci: usize) -> u8 {
-    let mut ctx = 0u8;
-    for (k, b) in ctx_bits.iter().enumerate() {
-        if ci & (1 << k) != 0 {
-            ctx |= 1 << b;
-        }
-    }
-    ctx
 }
 
 /// Expand one parsed file into its table.
